@@ -131,6 +131,27 @@ def cmd_data_synth(args) -> int:
     return 0
 
 
+def cmd_data_prepare(args) -> int:
+    from tqdm import tqdm
+
+    from chairs_gen.body import load_body_model
+    from chairs_gen.data.prepare import DEFAULT_BODIES, prepare_dataset
+
+    options = {"seed": args.seed}
+    if args.source == "chairs":
+        options.update(skip_bad_rows=args.skip_bad_rows, up_axis=args.up_axis, front_axis=args.front_axis)
+    else:
+        options.update(alignment=args.alignment, stride=args.stride)
+    body = load_body_model(args.body or DEFAULT_BODIES[args.source])
+    with tqdm(desc=f"{args.source} objects", unit="obj", disable=args.quiet) as bar:
+        manifest = prepare_dataset(args.source, args.root, args.out, body, force=args.force,
+                                   progress=lambda _: bar.update(), **options)
+    counts = manifest["counts"]
+    print(f"wrote {args.out}: {sum(counts.values())} interactions (train {counts['train']}, val {counts['val']}, "
+          f"test {counts['test']}) on {len(manifest['objects'])} objects")
+    return 0
+
+
 def cmd_data_info(args) -> int:
     from collections import Counter
 
@@ -140,8 +161,9 @@ def cmd_data_info(args) -> int:
 
     manifest = read_manifest(args.dir)
     families, programs = Counter(), Counter()
-    for entry, shard in zip(manifest["objects"], manifest["shards"]):
-        families[entry["family"]] += shard["count"]
+    family_of = {entry["id"]: entry["family"] for entry in manifest["objects"]}
+    for shard in manifest["shards"]:
+        families[family_of[shard["object_id"]]] += shard["count"]
         with np.load(f"{args.dir}/{shard['file']}", allow_pickle=False) as data:
             programs.update(data["program"].tolist())
     info = {"recipe": manifest["recipe"], "seed": manifest["seed"], "body": manifest["body"],
@@ -241,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
     bview.add_argument("--spacing", type=float, default=1.0, help="metres between bodies along +Y (0: overlaid)")
     bview.set_defaults(func=cmd_body_view)
 
-    data = commands.add_parser("data", help="datasets: synthesise, inspect",
+    data = commands.add_parser("data", help="datasets: synthesise, prepare real releases, inspect",
                                description="Prepared interaction datasets.")
     dsub = data.add_subparsers(dest="data_command", required=True, metavar="SUBCOMMAND")
     synth = dsub.add_parser("synth", help="generate a synthetic interaction dataset (resumable)",
@@ -255,6 +277,30 @@ def build_parser() -> argparse.ArgumentParser:
     _body_argument(synth)
     _quiet_argument(synth)
     synth.set_defaults(func=cmd_data_synth)
+    prepare = dsub.add_parser("prepare", help="convert a CHAIRS or COUCH release into a prepared dataset",
+                              description="Convert a real dataset release, read in its exact layout, into the "
+                                          "prepared format (canonical frame, URDF objects, sharded npz). "
+                                          "See datasets/chairs/README.md and datasets/couch/README.md.")
+    prepare.add_argument("source", choices=["chairs", "couch"])
+    prepare.add_argument("--root", required=True, help="the release folder (CHAIRS: with AHOI_ROOT/ and DATA_FOLDER/; "
+                                                       "COUCH: with objects/, betas/ and the MoCap npz files)")
+    prepare.add_argument("--out", required=True, help="output folder (must not exist or be empty, unless --force)")
+    prepare.add_argument("--body", default=None,
+                         help="body model for the subjects' pelvis joints (default smplx::male, the model both "
+                              "releases were fitted with; set CHAIRS_GEN_SMPLX_DIR or give smplx:PATH:male)")
+    prepare.add_argument("--seed", type=int, default=0, help="seed of the object split (CHAIRS)")
+    prepare.add_argument("--force", action="store_true", help="replace a non-empty --out")
+    prepare.add_argument("--skip-bad-rows", action="store_true", help="CHAIRS: drop rows with NaN/inf values "
+                                                                      "instead of stopping")
+    prepare.add_argument("--up-axis", choices=["x", "y", "z", "-x", "-y", "-z"],
+                         help="CHAIRS: object axis that points up (default: found from base -> seat)")
+    prepare.add_argument("--front-axis", choices=["x", "y", "z", "-x", "-y", "-z"],
+                         help="CHAIRS: object axis a seated person faces (default: found from back -> seat)")
+    prepare.add_argument("--alignment", help="COUCH: scan alignment, the official visualize_utils.py or JSON "
+                                             "{session: {subject: {chair: {angle: [3]}}}}")
+    prepare.add_argument("--stride", type=_positive_int, default=5, help="COUCH: keep every STRIDE-th frame")
+    _quiet_argument(prepare)
+    prepare.set_defaults(func=cmd_data_prepare)
     dinfo = dsub.add_parser("info", help="counts by split, family and program",
                             description="Print a prepared dataset's counts by split, family and program.")
     dinfo.add_argument("dir", help="prepared dataset folder (with manifest.json)")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import pickle
 import shutil
 import tempfile
 from pathlib import Path
@@ -73,3 +74,49 @@ def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Load an `.npz` without ever unpickling."""
     with np.load(path, allow_pickle=False) as data:
         return {k: data[k] for k in data.files}
+
+
+# --------------------------------------------------------------------------- restricted unpickling
+# Pickles in dataset releases (CHAIRS's object_meta.pkl, object-dtype .npy files) are read by an
+# unpickler that can build only numpy arrays, dtypes and scalars plus builtin containers: a pickle
+# that names any other callable is refused before anything runs.
+_ALLOWED_GLOBALS = {
+    ("numpy", "ndarray"), ("numpy", "dtype"),
+    ("numpy.core.multiarray", "_reconstruct"), ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "scalar"),
+    ("builtins", "set"), ("builtins", "frozenset"), ("builtins", "complex"), ("builtins", "slice"),
+    ("collections", "OrderedDict"),
+}
+
+
+class UnsafePickleError(ValueError):
+    """A pickle that asks for something other than arrays and builtin containers."""
+
+
+class _RestrictedUnpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str):
+        if (module, name) in _ALLOWED_GLOBALS:
+            return super().find_class(module, name)
+        raise UnsafePickleError(f"refused to unpickle {module}.{name} (only numpy arrays and builtin containers are read)")
+
+
+def load_restricted_pickle(path: str | os.PathLike):
+    """Unpickle `path` allowing only numpy arrays/dtypes/scalars and builtin containers."""
+    with open(path, "rb") as f:
+        return _RestrictedUnpickler(f, encoding="latin1").load()
+
+
+def load_npy(path: str | os.PathLike):
+    """Load an `.npy`; object arrays (pickled payload) go through the restricted unpickler. A 0-d
+    object array (a saved dict) is returned as its item, as `np.load(...).item()` would."""
+    with open(path, "rb") as f:
+        version = np.lib.format.read_magic(f)
+        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        _, _, dtype = read_header(f)
+        if not dtype.hasobject:
+            f.seek(0)
+            return np.load(f, allow_pickle=False)
+        array = _RestrictedUnpickler(f, encoding="latin1").load()
+    if not isinstance(array, np.ndarray):
+        raise UnsafePickleError(f"{path}: the object array's payload is a {type(array).__name__}, not an array")
+    return array.item() if array.shape == () else array

@@ -3,9 +3,10 @@
     DIR/manifest.json        format version, recipe, seed, body model, counts per split,
                              objects (id, family, split, articulated), shards, provenance
     DIR/objects/<id>/        object.urdf + meshes/ + object.json (as `objects generate` writes)
-    DIR/shards/<id>.npz      one shard per object, no pickle: SMPL-X keys (transl, global_orient,
-                             body_pose, betas; axis-angle, canonical frame), joint_values (K, J),
-                             program (K,) unicode
+    DIR/shards/<id>.npz      one shard per object (or per object and split), no pickle: SMPL-X
+                             keys (transl, global_orient, body_pose, betas, optional
+                             left/right_hand_pose; axis-angle, canonical frame), joint_values (K, J),
+                             program (K,) unicode (the interaction), optional source (K,) unicode
 
 A sample is the design's dict: object surface `points`/`normals`/`part_labels` at the sample's
 articulation state, padded `joint_values`/`joint_mask`/`joint_types`, the `body` parameters (a
@@ -25,12 +26,50 @@ from torch.utils.data import Dataset
 
 from chairs_gen.body.params import BodyParams
 from chairs_gen.errors import ChairsGenError
-from chairs_gen.files import load_npz
+from chairs_gen import __version__
+from chairs_gen.files import load_npz, save_npz, write_json
 from chairs_gen.objects import load_object
 
 FORMAT_VERSION = 1
 SPLITS = ("train", "val", "test")
-MAX_JOINTS = 8  # the most movable joints of any object in the library (padding width)
+MAX_JOINTS = 12  # padding width: CHAIRS objects have up to 6 moving parts with 2 joints each
+
+
+def split_by_object(object_ids: list[str], seed: int, fractions=(0.7, 0.1)) -> dict[str, str]:
+    """A seeded 70/10/20 train/val/test split by object (as the CHAIRS paper splits)."""
+    order = np.random.default_rng(seed).permutation(len(object_ids))
+    n_train, n_val = round(fractions[0] * len(object_ids)), round(fractions[1] * len(object_ids))
+    return {object_ids[i]: "train" if r < n_train else "val" if r < n_train + n_val else "test"
+            for r, i in enumerate(order)}
+
+
+def object_entry(obj, split: str, programs: list[str]) -> dict:
+    """The manifest's record of one object."""
+    return {"id": obj.name, "family": obj.family, "split": split, "articulated": obj.num_joints > 0,
+            "joints": obj.joint_names, "programs": sorted(programs)}
+
+
+def write_shard(directory: str | os.PathLike, object_id: str, split: str, arrays: dict[str, np.ndarray]) -> dict:
+    """Write `shards/<object_id>.npz` atomically; returns the manifest's shard record."""
+    if len(arrays["joint_values"]) > 0 and arrays["joint_values"].shape[1] > MAX_JOINTS:
+        raise ChairsGenError(f"{object_id}: {arrays['joint_values'].shape[1]} joints; at most {MAX_JOINTS} are supported")
+    save_npz(Path(directory) / "shards" / f"{object_id}.npz", **arrays)
+    return shard_entry(object_id, split, len(arrays["transl"]))
+
+
+def shard_entry(object_id: str, split: str, count: int) -> dict:
+    return {"file": f"shards/{object_id}.npz", "object_id": object_id, "split": split, "count": count}
+
+
+def write_manifest(directory: str | os.PathLike, dataset: str, objects: list[dict], shards: list[dict], *,
+                   body: str, seed: int, provenance: dict, **fields) -> dict:
+    """Write `manifest.json` (last, so a folder with a manifest is complete); returns it."""
+    counts = {s: sum(x["count"] for x in shards if x["split"] == s) for s in SPLITS}
+    manifest = {"format_version": FORMAT_VERSION, "recipe": dataset, "seed": seed, "body": body, **fields,
+                "counts": counts, "objects": objects, "shards": shards,
+                "provenance": {"generator": f"chairs_gen {__version__}", **provenance}}
+    write_json(Path(directory) / "manifest.json", manifest)
+    return manifest
 
 
 def read_manifest(directory: str | os.PathLike) -> dict:
@@ -83,8 +122,9 @@ class PreparedDataset(Dataset):
         joint_values[:j] = state
         joint_types = torch.zeros(MAX_JOINTS, dtype=torch.long)
         joint_types[:j] = obj.joint_type_codes
-        body = BodyParams.from_axis_angle(data["transl"][row:row + 1], data["global_orient"][row:row + 1],
-                                          data["body_pose"][row:row + 1], betas=data["betas"][row:row + 1])
+        one = lambda key: data[key][row:row + 1] if key in data else None
+        body = BodyParams.from_axis_angle(one("transl"), one("global_orient"), one("body_pose"),
+                                          one("left_hand_pose"), one("right_hand_pose"), betas=one("betas"))
         return {
             "points": surface.points[0],
             "normals": surface.normals[0],

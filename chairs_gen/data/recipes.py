@@ -20,11 +20,10 @@ from typing import Callable
 
 import numpy as np
 
-from chairs_gen import __version__
 from chairs_gen.body.model import BodyModel
-from chairs_gen.data.prepared import FORMAT_VERSION
+from chairs_gen.data.prepared import object_entry, shard_entry, split_by_object, write_manifest
 from chairs_gen.errors import ChairsGenError
-from chairs_gen.files import save_npz, write_json
+from chairs_gen.files import save_npz
 from chairs_gen.interaction.synth import PROGRAMS, Synthesizer, applicable
 from chairs_gen.objects import load_object
 from chairs_gen.objects.procedural import FAMILIES, generate_object, generate_objects, write_object
@@ -58,10 +57,8 @@ def _objects(recipe: Recipe, count: int, seed: int) -> list[tuple[object, str]]:
                 raise AssertionError(f"{obj.name} should be rigid")
         return [(obj, "train") for obj in objects]
     objects = list(generate_objects(count, seed))
-    order = np.random.default_rng(seed).permutation(count)
-    n_train, n_val = round(0.7 * count), round(0.1 * count)
-    split = {int(i): "train" if r < n_train else "val" if r < n_train + n_val else "test" for r, i in enumerate(order)}
-    return [(obj, split[i]) for i, obj in enumerate(objects)]
+    split = split_by_object([obj.name for obj in objects], seed)
+    return [(obj, split[obj.name]) for obj in objects]
 
 
 def _generate_for_object(synth: Synthesizer, obj, per_object: int, seed: int) -> dict[str, np.ndarray]:
@@ -144,18 +141,11 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
             save_npz(shard, **_generate_for_object(synth, loaded, per_object, seed + index))
         with np.load(shard, allow_pickle=False) as data:
             programs, n = sorted(set(data["program"].tolist())), len(data["transl"])
-        entries.append({"id": obj.name, "family": obj.family, "split": split, "articulated": obj.num_joints > 0,
-                        "joints": obj.joint_names, "programs": programs})
-        shards.append({"file": f"shards/{obj.name}.npz", "object_id": obj.name, "split": split, "count": n})
+        entries.append(object_entry(obj, split, programs))
+        shards.append(shard_entry(obj.name, split, n))
         if progress:
             progress(obj.name)
-    counts = {s: sum(x["count"] for x in shards if x["split"] == s) for s in ("train", "val", "test")}
-    manifest = {
-        "format_version": FORMAT_VERSION, "recipe": recipe.name, "seed": seed, "body": body.name,
-        "per_object": per_object, "counts": counts, "objects": entries, "shards": shards,
-        "provenance": {"generator": f"chairs_gen {__version__}", "families": sorted(FAMILIES),
-                       "programs": sorted(PROGRAMS), "machine": platform.machine(),
-                       "seconds": round(time.perf_counter() - start, 1)},
-    }
-    write_json(out / "manifest.json", manifest)
-    return manifest
+    provenance = {"families": sorted(FAMILIES), "programs": sorted(PROGRAMS), "machine": platform.machine(),
+                  "seconds": round(time.perf_counter() - start, 1)}
+    return write_manifest(out, recipe.name, entries, shards, body=body.name, seed=seed, provenance=provenance,
+                          per_object=per_object)
