@@ -1,0 +1,27 @@
+"""Learned models: the PointNet++ object encoder (the denoiser, diffusion and cVAE prior come later)."""
+
+from chairs_gen.models.pointnet2 import (
+    GroupAll,
+    MultiScaleSetAbstraction,
+    PointNet2Config,
+    PointNet2Encoder,
+    PointNet2Output,
+    SetAbstraction,
+    SharedMLP,
+    ball_query,
+    farthest_point_sample,
+    group_points,
+)
+
+__all__ = [
+    "GroupAll",
+    "MultiScaleSetAbstraction",
+    "PointNet2Config",
+    "PointNet2Encoder",
+    "PointNet2Output",
+    "SetAbstraction",
+    "SharedMLP",
+    "ball_query",
+    "farthest_point_sample",
+    "group_points",
+]
