@@ -94,6 +94,23 @@ def trunk_lean(joints: torch.Tensor) -> torch.Tensor:
     return torch.atan2(-trunk[:, 0], trunk[:, 2])
 
 
+def leg_flexion(joints: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Anatomical hip and knee flexion (B, 2) in degrees, left and right, from joint positions:
+    hip = the thigh against the trunk's downward direction (0 standing), knee = 180 - the angle
+    at the knee between thigh and shin (0 straight)."""
+    def angle(u, v):
+        cos = (u * v).sum(-1) / (u.norm(dim=-1) * v.norm(dim=-1)).clamp(min=1e-9)
+        return torch.rad2deg(torch.acos(cos.clamp(-1, 1)))
+
+    down = joints[:, PELVIS] - joints[:, NECK]
+    hips, knees = [], []
+    for hip, knee, ankle in ((1, 4, 7), (2, 5, 8)):
+        thigh = joints[:, knee] - joints[:, hip]
+        hips.append(angle(thigh, down))
+        knees.append(180 - angle(-thigh, joints[:, ankle] - joints[:, knee]))
+    return torch.stack(hips, 1), torch.stack(knees, 1)
+
+
 def _posed_vertices(obj: ArticulatedObject, states: torch.Tensor, category: str) -> list[torch.Tensor]:
     """Per state, the vertices (M, 3) of all parts of `category` (empty if none)."""
     transforms = obj.part_transforms(states)
@@ -176,10 +193,11 @@ class Synthesizer:
         else:
             lean = _uniform(program.trunk_lean, n, generator) * DEG
         hip = _uniform(program.hip_flexion, n, generator) * DEG
-        # `hip` is the thighs' angle from straight down in the world; the trunk's backward lean
-        # turns the pelvis with it, so the hips flex by the lean on top of that
+        # `hip` is the thighs' angle from straight down in the world; leaning the trunk back turns
+        # the pelvis with it, which already swings the thighs forward by the lean, so the hips
+        # flex by that much less (reclining opens the hip angle)
         for side in ("left_hip", "right_hip"):
-            pose[:, joint(side), 0] = -(hip + lean)
+            pose[:, joint(side), 0] = -(hip - lean)
         pose = pose + torch.randn(n, 21, 3, generator=generator) * program.jitter * DEG
         pose = clamp_to_limits(pose)
         betas = (torch.randn(n, NUM_BETAS, generator=generator) * self.config.shape_sd).clamp(-2.5, 2.5)
@@ -299,6 +317,11 @@ class Synthesizer:
             if follow.any():
                 aligned = (trunk_lean(out.joints) - back_lean(obj, states)).abs() < MAX_TRUNK_DEVIATION
                 valid &= aligned | ~follow
+            hip, knee = leg_flexion(out.joints)
+            for i, p in enumerate(programs):  # the program's accepted leg posture (issue: realism)
+                for measured, bounds in ((hip[i], p.hip_range), (knee[i], p.knee_range)):
+                    if bounds is not None and not ((measured > bounds[0]) & (measured < bounds[1])).all():
+                        valid[i] = False
             seated = torch.tensor([not p.standing for p in programs])
             pelvis = out.joints[:, PELVIS, :2]
             on_seat = ((pelvis >= footprint[:, 0, :2]) & (pelvis <= footprint[:, 1, :2])).all(1)

@@ -51,6 +51,9 @@ class Program:
     hip_flexion: tuple[float, float] = (85.0, 100.0)  # thighs' angle from straight down, degrees
     # articulation the program needs: part category -> range of its joints, as fractions of the limits
     part_states: dict[str, tuple[float, float]] = field(default_factory=dict)
+    # accepted anatomical hip and knee flexion of the result (degrees, both legs); None: any
+    hip_range: tuple[float, float] | None = None
+    knee_range: tuple[float, float] | None = None
 
 
 ARMS_DOWN = {**sym("shoulder", 0, -10, -70), **sym("elbow", 0, -25, 0)}
@@ -61,10 +64,12 @@ PROGRAMS = {
     p.name: p
     for p in (
         Program("sit_upright", "relax; sit normally", {**KNEES, **HANDS_ON_THIGHS},
-                (Contact("gluteus", ("chair_seat",)), Contact("thighs", ("chair_seat",), 0.5), FEET_ON_FLOOR)),
+                (Contact("gluteus", ("chair_seat",)), Contact("thighs", ("chair_seat",), 0.5), FEET_ON_FLOOR),
+                hip_flexion=(92.0, 105.0), hip_range=(60.0, 120.0), knee_range=(60.0, 130.0)),
         Program("lean_back", "lean on the back and recline it", {**KNEES, **HANDS_ON_THIGHS, **sym("knee", 70)},
                 (Contact("gluteus", ("chair_seat",)), Contact("back", ("chair_back",)), FEET_ON_FLOOR),
-                requires=("chair_seat", "chair_back"), seat_depth=(0.0, 0.04), follow_back=True),
+                requires=("chair_seat", "chair_back"), seat_depth=(0.0, 0.04), follow_back=True,
+                hip_flexion=(95.0, 110.0)),
         Program("lean_forward", "think with your head lowered; elbows on the knees",
                 {**sym("knee", 95), **sym("shoulder", 0, -60, -55), **sym("elbow", 0, -100, 0),
                  "spine1": (15, 0, 0), "spine2": (10, 0, 0), "neck": (20, 0, 0)},
@@ -83,7 +88,7 @@ PROGRAMS = {
                 {**sym("knee", 20), **HANDS_ON_THIGHS},
                 (Contact("gluteus", ("chair_seat",)), Contact("lower_legs", ("footrest",))),
                 requires=("chair_seat", "chair_back", "footrest"), seat_depth=(0.0, 0.05), follow_back=True,
-                hip_flexion=(80.0, 95.0), part_states={"footrest": (0.75, 1.0)}),
+                hip_flexion=(95.0, 110.0), part_states={"footrest": (0.75, 1.0)}),
         Program("cross_legs", "change leg pose: knee over knee",
                 {**KNEES, **HANDS_ON_THIGHS, "left_hip": (0, -10, -22), "left_knee": (85, 0, 0)},
                 (Contact("gluteus", ("chair_seat",)),), seat_depth=(0.03, 0.15)),
@@ -94,7 +99,8 @@ PROGRAMS = {
         Program("head_on_headrest", "lean the head on the headrest",
                 {**KNEES, **HANDS_ON_THIGHS, "neck": (-10, 0, 0)},
                 (Contact("gluteus", ("chair_seat",)), Contact("head", ("chair_head",)), FEET_ON_FLOOR),
-                requires=("chair_seat", "chair_back", "chair_head"), seat_depth=(0.0, 0.04), follow_back=True),
+                requires=("chair_seat", "chair_back", "chair_head"), seat_depth=(0.0, 0.04), follow_back=True,
+                hip_flexion=(100.0, 115.0)),
         Program("sit_sideways", "sit sideways on the seat",
                 {**KNEES, **HANDS_ON_THIGHS},
                 (Contact("gluteus", ("chair_seat",)), FEET_ON_FLOOR), excludes=("chair_arm_left", "chair_arm_right"),
