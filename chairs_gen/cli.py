@@ -181,6 +181,31 @@ def cmd_data_info(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    from chairs_gen.train import run_training
+
+    overrides = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or "." not in key:
+            raise ChairsGenError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. train.steps=100")
+        overrides[key] = _toml_value(value)
+    metrics = run_training(args.kind, args.config, data=args.data, out=args.out, resume=args.resume,
+                           progress=not args.quiet, overrides=overrides)
+    if metrics:
+        print("last: " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in metrics.items()))
+    return 0
+
+
+def _toml_value(text: str):
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare string
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value <= 0:
@@ -306,6 +331,19 @@ def build_parser() -> argparse.ArgumentParser:
     dinfo.add_argument("dir", help="prepared dataset folder (with manifest.json)")
     dinfo.add_argument("--json", action="store_true", help="one JSON object")
     dinfo.set_defaults(func=cmd_data_info)
+    train = commands.add_parser("train", help="train the diffusion model or the interaction prior",
+                                description="Train with a TOML recipe from training/. Checkpoints (safetensors + "
+                                            "JSON) go to OUT/checkpoint, metrics to OUT/metrics.jsonl. For several "
+                                            "processes: torchrun --nproc_per_node=N -m chairs_gen.train KIND ...")
+    train.add_argument("kind", choices=["diffusion", "prior"])
+    train.add_argument("--config", required=True, help="training recipe (TOML), e.g. training/diffusion.toml")
+    train.add_argument("--data", help="prepared dataset folder (default: the recipe's [data] dir)")
+    train.add_argument("--out", help="run folder (default: runs/<recipe name>)")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    train.add_argument("--set", nargs="*", default=[], metavar="TABLE.KEY=VALUE",
+                       help="override recipe values, e.g. train.steps=200 train.batch_size=16")
+    _quiet_argument(train)
+    train.set_defaults(func=cmd_train)
     return parser
 
 

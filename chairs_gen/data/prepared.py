@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, default_collate
 
 from chairs_gen.body.params import BodyParams
 from chairs_gen.errors import ChairsGenError
@@ -89,12 +89,16 @@ class PreparedDataset(Dataset):
     """Samples of one split of a prepared dataset (objects loaded once, surface points sampled
     once per object in part frames and moved to each sample's state)."""
 
-    def __init__(self, directory: str | os.PathLike, split: str = "train", num_points: int = 2048, seed: int = 0):
+    def __init__(self, directory: str | os.PathLike, split: str = "train", num_points: int = 2048, seed: int = 0,
+                 tokenizer=None, surface_cache_size: int = 4096):
         if split not in SPLITS:
             raise ChairsGenError(f"unknown split {split!r}; choose one of {', '.join(SPLITS)}")
         self.directory = Path(directory)
         self.manifest = read_manifest(directory)
         self.split, self.num_points, self.seed = split, num_points, seed
+        self.tokenizer = tokenizer  # a fitted BodyTokenizer adds `tokens` to every sample
+        # surface points per (object, state): many samples share a state (rigid objects, repeats)
+        self.surface = lru_cache(maxsize=surface_cache_size)(self._surface)
         self.rows: list[tuple[str, int]] = []
         self.shards: dict[str, dict[str, np.ndarray]] = {}
         for shard in self.manifest["shards"]:
@@ -111,12 +115,28 @@ class PreparedDataset(Dataset):
     def object(self, object_id: str):
         return load_object(self.directory / "objects" / object_id)
 
+    def _surface(self, object_id: str, state: tuple[float, ...]):
+        surface = self.object(object_id).surface_points(torch.tensor(state), self.num_points, seed=self.seed)
+        return surface.points[0], surface.normals[0], surface.labels
+
+    def body_params(self) -> BodyParams:
+        """Every sample's body, in row order (for fitting the tokenizer's statistics)."""
+        keys = ("transl", "global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "betas")
+        arrays = {k: [] for k in keys}
+        for object_id, row in self.rows:
+            data = self.shards[object_id]
+            for k in keys:
+                arrays[k].append(data[k][row] if k in data else np.zeros(45 if "hand" in k else 3, np.float32))
+        stacked = {k: np.stack(v) for k, v in arrays.items()}
+        return BodyParams.from_axis_angle(stacked["transl"], stacked["global_orient"], stacked["body_pose"],
+                                          stacked["left_hand_pose"], stacked["right_hand_pose"], betas=stacked["betas"])
+
     def __getitem__(self, index: int) -> dict:
         object_id, row = self.rows[index]
         data = self.shards[object_id]
         obj = self.object(object_id)
         state = torch.as_tensor(data["joint_values"][row], dtype=torch.float32)
-        surface = obj.surface_points(state, self.num_points, seed=self.seed)
+        points, normals, labels = self.surface(object_id, tuple(data["joint_values"][row].tolist()))
         j = obj.num_joints
         joint_values = torch.zeros(MAX_JOINTS)
         joint_values[:j] = state
@@ -125,10 +145,10 @@ class PreparedDataset(Dataset):
         one = lambda key: data[key][row:row + 1] if key in data else None
         body = BodyParams.from_axis_angle(one("transl"), one("global_orient"), one("body_pose"),
                                           one("left_hand_pose"), one("right_hand_pose"), betas=one("betas"))
-        return {
-            "points": surface.points[0],
-            "normals": surface.normals[0],
-            "part_labels": surface.labels,
+        sample = {
+            "points": points,
+            "normals": normals,
+            "part_labels": labels,
             "joint_values": joint_values,
             "joint_mask": torch.arange(MAX_JOINTS) < j,
             "joint_types": joint_types,
@@ -138,3 +158,11 @@ class PreparedDataset(Dataset):
             "dataset": self.manifest["recipe"],
             "interaction": str(data["program"][row]),
         }
+        if self.tokenizer is not None:
+            sample["tokens"] = self.tokenizer.encode(body)[0]
+        return sample
+
+
+def collate_samples(samples: list[dict]) -> dict:
+    """The default collate: tensors stacked (the `body` dict field by field), strings as lists."""
+    return default_collate(samples)

@@ -1,4 +1,4 @@
-"""Learned models: the PointNet++ object encoder (the denoiser, diffusion and cVAE prior come later)."""
+"""Learned models. The package re-exports the PointNet++ object encoder (`models.pointnet2`)."""
 
 from chairs_gen.models.pointnet2 import (
     GroupAll,

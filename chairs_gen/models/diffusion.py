@@ -531,26 +531,31 @@ class DDIMSampler(Sampler):
 
 def diffusion_loss(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0: Tensor, condition: Any,
                    generator: torch.Generator | None = None, mask: Tensor | None = None,
-                   condition_dropout: float = 0.0) -> Tensor:
+                   condition_dropout: float = 0.0, *, t: Tensor | None = None, noise: Tensor | None = None,
+                   drop: Tensor | None = None) -> Tensor:
     """Epsilon-prediction MSE at uniformly drawn steps (DDPM's simple loss; SceneDiffuser's 'l2').
 
     mask: weights (bool or float) over the leading dims of x0 (e.g. (B, T) tokens of (B, T, D)
     data, or all of x0's dims); the loss is the weighted mean of the squared errors.
     condition_dropout: the probability of dropping each sample's condition, for classifier-free
     guidance; when > 0 the model is called with `drop_condition` a (B,) bool tensor.
+    t, noise, drop: the steps, noise and dropped conditions to use instead of drawing them (data
+    parallel training draws them for the global batch so that any split gives the same loss).
     """
     if not 0.0 <= condition_dropout <= 1.0:
         raise DiffusionError(f"condition_dropout must lie in [0, 1], got {condition_dropout}")
     batch = x0.shape[0]
     device = x0.device
-    if generator is None:
+    if t is None and generator is None:
         t = torch.randint(0, schedule.num_steps, (batch,), device=device)
-    else:
+    elif t is None:
         t = torch.randint(0, schedule.num_steps, (batch,), generator=generator, device=generator.device).to(device)
-    noise = _randn(x0.shape, generator, device).to(x0.dtype)
+    if noise is None:
+        noise = _randn(x0.shape, generator, device).to(x0.dtype)
     x_t = schedule.q_sample(x0, t, noise)
-    if condition_dropout > 0:
+    if drop is None and condition_dropout > 0:
         drop = _rand((batch,), generator, device) < condition_dropout
+    if drop is not None:
         eps = eps_model(x_t, t, condition, drop_condition=drop)
     else:
         eps = eps_model(x_t, t, condition)

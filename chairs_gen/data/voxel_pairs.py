@@ -1,0 +1,168 @@
+"""Training pairs for the interaction prior: human occupancy at several resolutions, the real
+object's occupancy and a perturbed object's occupancy, all in the body's pelvis/heading cube.
+
+Per sample of a `PreparedDataset` split: the body is posed (full mesh) and voxelised at every
+resolution; the object surface at the sample's articulation state is voxelised at the top
+resolution; and a perturbed copy O' of the same object, revoxelised in the same body frame, is the
+contrastive negative. The perturbation (deterministic per (index, seed)):
+
+- always a horizontal translation of 10-30 cm in a uniformly random direction (so the seat moves
+  out from under the pelvis: the body floats, sinks into a part, or sits on an edge);
+- with probability 1/2 also a yaw of 20-60 degrees (random sign) about the vertical through the
+  seat centre (the canonical origin, which stays under the seat at every state);
+- with probability 1/2 (articulated objects) also a fresh articulation state, uniform within the
+  limits.
+
+The paper perturbs the object's rotation and location by Gaussian noise (0.1 rad, 0.2 m); bounded
+ranges keep every negative clearly off (a tiny perturbation is a plausible pair, not a negative).
+
+Voxelising costs tens of ms per pair at 64^3, so `precompute(path)` writes every pair once as bit
+arrays (`np.packbits`) in a compressed `.npz` (no pickle, written atomically) and serves from it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from chairs_gen.body.model import BodyModel
+from chairs_gen.body.params import BodyParams
+from chairs_gen.body.voxels import surface_occupancy, voxelize
+from chairs_gen.data.prepared import PreparedDataset
+from chairs_gen.errors import ChairsGenError
+from chairs_gen.files import atomic_path, load_npz
+from chairs_gen.geometry import rotation_z, transform_points, transform_vectors
+
+CACHE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """How the negative object O' is displaced (see the module docstring)."""
+
+    translation: tuple[float, float] = (0.10, 0.30)  # metres, horizontal, always applied
+    yaw_degrees: tuple[float, float] = (20.0, 60.0)  # about the vertical through the seat
+    yaw_probability: float = 0.5
+    state_probability: float = 0.5  # a new uniform articulation state (articulated objects only)
+
+
+class VoxelPairs(Dataset):
+    """(human, object, perturbed object) occupancy grids for each sample of `dataset`.
+
+    Items: `object` and `perturbed` (1, R, R, R) float at the top resolution, `human` a tuple of
+    (1, r, r, r) float per resolution (top first), `object_id`, `index`.
+    """
+
+    def __init__(self, dataset: PreparedDataset, body: BodyModel, resolutions=(32, 16, 8, 4), *, seed: int = 0,
+                 object_points: int = 30000, perturbation: Perturbation = Perturbation()):
+        self.dataset, self.body = dataset, body
+        self.resolutions = tuple(int(r) for r in resolutions)
+        self.seed, self.object_points, self.perturbation = seed, object_points, perturbation
+        self.cache: dict[str, np.ndarray] | None = None
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    # ------------------------------------------------------------------ perturbations
+    def perturbation_of(self, index: int, obj) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(object_T_perturbed (4, 4), new articulation state or None) for sample `index`."""
+        p = self.perturbation
+        rng = np.random.default_rng([self.seed, index])
+        direction = rng.uniform(0, 2 * math.pi)
+        distance = rng.uniform(*p.translation)
+        yaw = 0.0
+        if rng.random() < p.yaw_probability:
+            yaw = math.radians(rng.uniform(*p.yaw_degrees)) * rng.choice([-1.0, 1.0])
+        state = None
+        change_state = rng.random() < p.state_probability  # drawn always, so the stream does not depend on the object
+        state_seed = int(rng.integers(2 ** 62))
+        if change_state and obj.num_joints:
+            state = obj.random_states(1, torch.Generator().manual_seed(state_seed))[0]
+        transform = rotation_z(torch.tensor(float(yaw), dtype=obj.dtype)).clone()
+        transform[:2, 3] = torch.tensor([math.cos(direction), math.sin(direction)], dtype=obj.dtype) * float(distance)
+        return transform, state
+
+    # ------------------------------------------------------------------ voxelising
+    def compute(self, indices) -> dict[str, np.ndarray]:
+        """Occupancy (bool) of a batch of samples: `object`/`perturbed` (B, R, R, R), `human_<r>`
+        (B, r, r, r), and `object_id` (B,)."""
+        samples = [self.dataset[i] for i in indices]
+        params = BodyParams(**{k: torch.stack([s["body"][k] for s in samples]) for k in samples[0]["body"]})
+        real_points, real_normals, fake_points, fake_normals = [], [], [], []
+        for index, sample in zip(indices, samples):
+            obj = self.dataset.object(sample["object_id"])
+            state = sample["joint_values"][:obj.num_joints]
+            real = obj.surface_points(state, self.object_points, seed=0)
+            transform, new_state = self.perturbation_of(index, obj)
+            moved = real if new_state is None else obj.surface_points(new_state, self.object_points, seed=0)
+            real_points.append(real.points[0])
+            real_normals.append(real.normals[0])
+            fake_points.append(transform_points(transform, moved.points[0]))
+            fake_normals.append(transform_vectors(transform, moved.normals[0]))
+        with torch.no_grad():
+            out = self.body(params)
+        grids = voxelize(out.vertices, self.body.faces, out.joints[:, 0], params.global_orient,
+                         resolutions=self.resolutions)
+        top = self.resolutions[0]
+        result = {f"human_{r}": grids.body[r].numpy() for r in self.resolutions}
+        result["object"] = surface_occupancy(torch.stack(real_points), torch.stack(real_normals), grids.frame, top).numpy()
+        result["perturbed"] = surface_occupancy(torch.stack(fake_points), torch.stack(fake_normals), grids.frame, top).numpy()
+        result["object_id"] = np.array([s["object_id"] for s in samples])
+        return result
+
+    def __getitem__(self, index: int) -> dict:
+        if self.cache is not None:
+            def grid(key, r):
+                bits = np.unpackbits(self.cache[key][index], count=r ** 3)
+                return torch.from_numpy(bits.reshape(1, r, r, r).astype(np.float32))
+            object_id = str(self.cache["object_id"][index])
+        else:
+            grids = self.compute([index])
+
+            def grid(key, r):
+                return torch.from_numpy(grids[key][0][None].astype(np.float32))
+            object_id = str(grids["object_id"][0])
+        top = self.resolutions[0]
+        return {"object": grid("object", top), "human": tuple(grid(f"human_{r}", r) for r in self.resolutions),
+                "perturbed": grid("perturbed", top), "object_id": object_id, "index": index}
+
+    # ------------------------------------------------------------------ cache
+    def cache_key(self) -> dict:
+        """What the cached grids depend on; a cache with another key is rebuilt."""
+        shards = [s for s in self.dataset.manifest["shards"] if s["split"] == self.dataset.split]
+        return {"version": CACHE_VERSION, "dataset": str(self.dataset.directory.resolve()), "split": self.dataset.split,
+                "shards": shards, "body": self.body.name, "resolutions": list(self.resolutions),
+                "seed": self.seed, "object_points": self.object_points, "perturbation": asdict(self.perturbation)}
+
+    def precompute(self, cache_path: str | os.PathLike, batch_size: int = 16) -> "VoxelPairs":
+        """Voxelise every pair once into `cache_path` (or load it if it matches) and serve from it."""
+        if len(self) == 0:
+            raise ChairsGenError(f"{self.dataset.directory}: the {self.dataset.split} split has no samples to voxelise")
+        cache_path = Path(cache_path)
+        key = json.dumps(self.cache_key(), sort_keys=True)
+        if cache_path.is_file():
+            data = load_npz(cache_path)
+            if str(data["key"]) == key:
+                self.cache = data
+                return self
+        packed: dict[str, list[np.ndarray]] = {}
+        for start in range(0, len(self), batch_size):
+            grids = self.compute(list(range(start, min(start + batch_size, len(self)))))
+            for name, value in grids.items():
+                if name != "object_id":  # (B, R, R, R) bool -> (B, R^3 / 8) uint8
+                    value = np.packbits(value.reshape(len(value), -1), axis=1)
+                packed.setdefault(name, []).append(value)
+        arrays = {name: np.concatenate(parts) for name, parts in packed.items()}
+        arrays["key"] = np.array(key)
+        with atomic_path(cache_path) as tmp:
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, **arrays)
+        self.cache = arrays
+        return self

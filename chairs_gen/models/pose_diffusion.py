@@ -1,0 +1,148 @@
+"""`PoseDiffusion`: the object encoder, a denoiser, the body tokenizer and a noise schedule as one
+model, trained by `forward(batch, draws)` and sampled by `sample(...)`.
+
+`network = "pose_denoiser"` is the default per-joint transformer; `"scenediffuser"` is the
+SceneDiffuser baseline over the flat token layout. Both read the same PointNet++ object tokens,
+the articulation state and the interaction label, so the two are trained and compared by the
+same code. The model's JSON description (`describe`) holds everything needed to rebuild it:
+config, tokenizer statistics and the interaction vocabulary.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor, nn
+
+from chairs_gen.body.params import BodyParams
+from chairs_gen.body.tokens import BodyTokenizer, TokenizerConfig
+from chairs_gen.errors import ChairsGenError
+from chairs_gen.models.denoiser import (NO_INTERACTION, Condition, DenoiserConfig, PoseDenoiser, SceneDiffuserConfig,
+                                        SceneDiffuserDenoiser)
+from chairs_gen.models.diffusion import NoiseSchedule, cosine_schedule, diffusion_loss, linear_schedule
+from chairs_gen.models.pointnet2 import PointNet2Config, PointNet2Encoder
+
+NETWORKS = ("pose_denoiser", "scenediffuser")
+SCHEDULES = ("linear", "cosine")
+NONE_LABEL = "none"  # interaction index 0
+
+
+@dataclass
+class PoseDiffusionConfig:
+    network: str = "pose_denoiser"
+    tokenizer: dict = field(default_factory=dict)  # TokenizerConfig fields (layout, hands)
+    encoder: dict = field(default_factory=lambda: {"norm": "layer"})  # PointNet2Config fields
+    denoiser: dict = field(default_factory=dict)  # DenoiserConfig / SceneDiffuserConfig size fields
+    schedule: str = "linear"  # SceneDiffuser's default: 100 steps, betas 1e-4..1e-2
+    steps: int = 100
+    beta_start: float = 1e-4
+    beta_end: float = 1e-2
+    condition_dropout: float = 0.1  # classifier-free guidance: the object/articulation condition
+    interaction_dropout: float = 0.3  # the label alone, so it can be left open at sampling
+
+    def __post_init__(self):
+        if self.network not in NETWORKS:
+            raise ChairsGenError(f"unknown network {self.network!r}; choose one of {', '.join(NETWORKS)}")
+        if self.schedule not in SCHEDULES:
+            raise ChairsGenError(f"unknown schedule {self.schedule!r}; choose one of {', '.join(SCHEDULES)}")
+
+
+def make_schedule(config: PoseDiffusionConfig) -> NoiseSchedule:
+    if config.schedule == "cosine":
+        return cosine_schedule(config.steps)
+    return linear_schedule(config.steps, config.beta_start, config.beta_end)
+
+
+def _config(cls, values: dict, where: str):
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ChairsGenError(f"{where}: unknown key(s) {', '.join(unknown)}; valid: {', '.join(sorted(names))}")
+    return cls(**{k: tuple(tuple(x) if isinstance(x, list) else x for x in v) if isinstance(v, list) else v
+                  for k, v in values.items()})
+
+
+class PoseDiffusion(nn.Module):
+    def __init__(self, config: PoseDiffusionConfig, tokenizer: BodyTokenizer, interactions: list[str]):
+        super().__init__()
+        if not interactions or interactions[0] != NONE_LABEL:
+            raise ChairsGenError(f"the interaction vocabulary must start with {NONE_LABEL!r}")
+        self.config, self.tokenizer, self.interactions = config, tokenizer, list(interactions)
+        self.encoder = PointNet2Encoder(_config(PointNet2Config, config.encoder, "[model.encoder]"))
+        sizes = {"object_dim": self.encoder.config.token_dim, "num_interactions": len(interactions), **config.denoiser}
+        widths = tuple(int(w) for w in tokenizer.valid.sum(1))
+        layout = {"token_types": tuple(tokenizer.token_types.tolist()), "token_widths": widths}
+        if config.network == "pose_denoiser":
+            self.denoiser = PoseDenoiser(_config(DenoiserConfig, {**sizes, **layout}, "[model.denoiser]"))
+        else:
+            self.denoiser = SceneDiffuserDenoiser(_config(SceneDiffuserConfig, {**sizes, **layout}, "[model.denoiser]"))
+        self.schedule = make_schedule(config)
+        self.register_buffer("token_valid", tokenizer.valid.clone(), persistent=False)
+
+    # ------------------------------------------------------------------ description
+    def describe(self) -> dict:
+        return {"config": dataclasses.asdict(self.config), "tokenizer": self.tokenizer.state(),
+                "interactions": self.interactions}
+
+    @staticmethod
+    def from_description(description: dict) -> "PoseDiffusion":
+        return PoseDiffusion(PoseDiffusionConfig(**description["config"]),
+                             BodyTokenizer.from_state(description["tokenizer"]), description["interactions"])
+
+    def interaction_index(self, name: str | None) -> int:
+        if name is None or name == NONE_LABEL:
+            return NO_INTERACTION
+        if name not in self.interactions:
+            raise ChairsGenError(f"unknown interaction {name!r}; this model knows: {', '.join(self.interactions[1:])}")
+        return self.interactions.index(name)
+
+    # ------------------------------------------------------------------ conditioning
+    def condition(self, batch: dict, interaction_drop: Tensor | None = None) -> Condition:
+        encoded = self.encoder(batch["points"], batch["normals"], batch["part_labels"], batch.get("fps_indices"))
+        return Condition(object_tokens=encoded.tokens, object_centres=encoded.centres,
+                         joint_values=batch["joint_values"], joint_mask=batch["joint_mask"],
+                         joint_types=batch["joint_types"], interaction=batch["interaction_index"],
+                         interaction_drop=interaction_drop)
+
+    def draws(self, batch_size: int, generator: torch.Generator) -> dict[str, Tensor]:
+        """The random choices of one training step, for `batch_size` samples."""
+        shape = (batch_size, self.tokenizer.num_tokens, self.tokenizer.token_dim)
+        return {"t": torch.randint(0, self.schedule.num_steps, (batch_size,), generator=generator),
+                "noise": torch.randn(shape, generator=generator),
+                "drop": torch.rand(batch_size, generator=generator) < self.config.condition_dropout,
+                "interaction_drop": torch.rand(batch_size, generator=generator) < self.config.interaction_dropout}
+
+    def forward(self, batch: dict, draws: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        condition = self.condition(batch, draws["interaction_drop"])
+        schedule = self.schedule.to(batch["tokens"].device)
+        mask = self.token_valid.expand_as(batch["tokens"])
+        loss = diffusion_loss(self.denoiser, schedule, batch["tokens"], condition, mask=mask,
+                              t=draws["t"], noise=draws["noise"], drop=draws["drop"])
+        return loss, {}
+
+    # ------------------------------------------------------------------ sampling
+    @torch.no_grad()
+    def sample(self, batch: dict, sampler, *, cfg_scale: float = 1.0, guidance=None, generator=None,
+               record_trajectory: bool = False):
+        """Bodies for each sample of `batch` (object points, articulation, interaction index):
+        returns (BodyParams, SampleResult)."""
+        from chairs_gen.models.diffusion import ClassifierFreeGuidance
+
+        condition = self.condition(batch)
+        eps_model = self.denoiser if cfg_scale == 1.0 else ClassifierFreeGuidance(self.denoiser, cfg_scale)
+        shape = (condition.batch_size, self.tokenizer.num_tokens, self.tokenizer.token_dim)
+        result = sampler.sample(eps_model, shape, condition, generator=generator, guidance=guidance,
+                                record_trajectory=record_trajectory)
+        return self.decode(result.x0), result
+
+    def decode(self, tokens: Tensor) -> BodyParams:
+        return self.tokenizer.decode(tokens.float().cpu())
+
+
+def build_pose_diffusion(model_table: dict, tokenizer_params: BodyParams, interactions: list[str]) -> PoseDiffusion:
+    """A new model from the recipe's [model] table, its tokenizer fitted on the training bodies."""
+    config = _config(PoseDiffusionConfig, model_table, "[model]")
+    tokenizer = BodyTokenizer(_config(TokenizerConfig, config.tokenizer, "[model.tokenizer]")).fit(tokenizer_params)
+    return PoseDiffusion(config, tokenizer, [NONE_LABEL] + [i for i in interactions if i != NONE_LABEL])

@@ -1,0 +1,63 @@
+"""What the training loop trains: one task per model kind.
+
+A task holds the model (whose `forward(batch, draws)` returns `(loss, metrics)`), the train and
+val datasets, the collate function, `draws(n, generator)` (the random choices of a step, drawn
+per global batch by the loop) and `describe()` (the JSON saved in checkpoints).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from chairs_gen.data.prepared import PreparedDataset, collate_samples, read_manifest
+from chairs_gen.errors import ChairsGenError
+from chairs_gen.train.config import Recipe
+
+
+def _data_description(directory: Path, manifest: dict) -> dict:
+    return {"dir": str(directory), "recipe": manifest["recipe"], "seed": manifest["seed"], "body": manifest["body"],
+            "counts": manifest["counts"], "provenance": manifest.get("provenance", {})}
+
+
+class DiffusionTask:
+    kind = "diffusion"
+
+    def __init__(self, recipe: Recipe, data_dir: str | Path | None = None):
+        from chairs_gen.models.pose_diffusion import build_pose_diffusion
+
+        directory = Path(data_dir or recipe.data.dir)
+        self.manifest = read_manifest(directory)
+        self.directory = directory
+        data = recipe.data
+        self.train_set = PreparedDataset(directory, data.train_split, num_points=data.num_points)
+        if len(self.train_set) == 0:
+            raise ChairsGenError(f"{directory}: the {data.train_split!r} split is empty")
+        interactions = sorted({p for e in self.manifest["objects"] if e["split"] == data.train_split
+                               for p in e["programs"]} or {"unlabeled"})
+        self.model = build_pose_diffusion(recipe.model, self.train_set.body_params(), interactions)
+        self.train_set.tokenizer = self.model.tokenizer
+        val_counts = self.manifest["counts"].get(data.val_split, 0) if data.val_split else 0
+        self.val_set = (PreparedDataset(directory, data.val_split, num_points=data.num_points,
+                                        tokenizer=self.model.tokenizer) if val_counts else None)
+
+    def collate(self, samples: list[dict]) -> dict:
+        batch = collate_samples(samples)
+        indices = {name: i for i, name in enumerate(self.model.interactions)}
+        batch["interaction_index"] = torch.tensor([indices.get(name, 0) for name in batch["interaction"]])
+        return batch
+
+    def draws(self, batch_size: int, generator: torch.Generator) -> dict:
+        return self.model.draws(batch_size, generator)
+
+    def describe(self) -> dict:
+        return {**self.model.describe(), "data": _data_description(self.directory, self.manifest)}
+
+
+def build_task(recipe: Recipe, data_dir: str | Path | None = None):
+    if recipe.kind == "diffusion":
+        return DiffusionTask(recipe, data_dir)
+    from chairs_gen.train.prior_task import PriorTask
+
+    return PriorTask(recipe, data_dir)

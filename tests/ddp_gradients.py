@@ -1,0 +1,31 @@
+"""Gradients of one global batch, computed by the training loop on however many processes run
+this script (`torchrun --nproc_per_node=2 tests/ddp_gradients.py ...` or plain python); rank 0
+writes them. Used by test_train.py to compare 2 processes with 1."""
+
+import sys
+
+import torch
+from safetensors.torch import save_file
+
+from chairs_gen.train.config import load_recipe
+from chairs_gen.train.distributed import close_world, init_world
+from chairs_gen.train.loop import Trainer
+from chairs_gen.train.tasks import build_task
+
+
+def main(recipe_path: str, data: str, out: str, global_batch: int) -> None:
+    world = init_world("cpu")
+    torch.set_num_threads(1)
+    recipe = load_recipe(recipe_path, {"train.batch_size": global_batch // world.size})
+    torch.manual_seed(recipe.train.seed)
+    trainer = Trainer(recipe, build_task(recipe, data), out, world, progress=False)
+    batch, draws = trainer.global_batch_at(3)
+    loss, _ = trainer.backward(batch, draws)
+    if world.main:
+        grads = {name: p.grad.detach().clone() for name, p in trainer.model.named_parameters() if p.grad is not None}
+        save_file(grads, out)
+    close_world(world)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]))

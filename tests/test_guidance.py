@@ -1,0 +1,78 @@
+"""The physics guidance objective against known placements of a body over a stool."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from chairs_gen.body.frames import NATIVE_TO_CANONICAL
+from chairs_gen.body.params import BodyParams
+from chairs_gen.body.tokens import BodyTokenizer
+from chairs_gen.models.diffusion import DDPMSampler, PhysicsGuidance, linear_schedule
+from chairs_gen.models.guidance import InteractionObjective
+from chairs_gen.objects.procedural import generate_object
+
+
+@pytest.fixture(scope="module")
+def setup(open_body):
+    stool = generate_object("stool", seed=0, index=5)
+    tokenizer = BodyTokenizer()  # identity statistics: tokens are the raw values
+    return stool, tokenizer
+
+
+def standing_at(open_body, height: float) -> BodyParams:
+    """An upright T-pose body whose lowest vertex is `height` above the floor, over the seat."""
+    params = BodyParams.identity(1)
+    params.global_orient[:] = NATIVE_TO_CANONICAL
+    with torch.no_grad():
+        low = open_body(params).vertices[0, :, 2].min()
+    params.transl[:, 2] = height - low
+    return params
+
+
+def test_contact_is_the_gap_and_penetration_zero_above_the_object(open_body, setup):
+    stool, tokenizer = setup
+    top = stool.bounds()[1, 2]
+    params = standing_at(open_body, float(top) + 0.10)  # feet 10 cm above the stool's highest point
+    objective = InteractionObjective(open_body, tokenizer, stool, stool.default_state[None])
+    penetration, contact = objective.terms(tokenizer.encode(params))
+    assert float(penetration) == 0.0
+    # the soft minimum is within a few temperatures (1 cm) of the true minimum, 10 cm
+    assert 0.06 < float(contact) < 0.105
+
+
+def test_the_gradient_pushes_a_sunk_body_out(open_body, setup):
+    stool, tokenizer = setup
+    sunk = standing_at(open_body, stool.seat_height() - 0.25)  # legs through the seat
+    x = tokenizer.encode(sunk)
+    objective = InteractionObjective(open_body, tokenizer, stool, stool.default_state[None], w_contact=0.0)
+    before = objective(x)
+    assert float(before) > 0.0
+    guidance = PhysicsGuidance(objective, scale=1.0, clip=1.0)
+    grad = guidance.gradient(x)
+    assert grad.abs().sum() > 0 and torch.isfinite(grad).all()
+    after = objective(x - 0.05 * grad / grad.norm())
+    assert float(after) < float(before)
+
+
+def test_guided_sampling_lowers_penetration(open_body, setup):
+    """A model that keeps whatever it is given (its x0 estimate is x_t), started at a sunk body:
+    unguided it stays sunk; guided, every step's mean moves out of the object."""
+    stool, tokenizer = setup
+    sunk = tokenizer.encode(standing_at(open_body, stool.seat_height() - 0.45))  # hips in the seat
+    schedule = linear_schedule(steps=20, beta_start=1e-4, beta_end=1e-3)
+
+    def keep(x_t, t, condition):
+        abar = schedule.alphas_cumprod[t].reshape(-1, 1, 1)
+        return (x_t - abar.sqrt() * x_t) / (1 - abar).sqrt()
+
+    objective = InteractionObjective(open_body, tokenizer, stool, stool.default_state[None], w_contact=0.0)
+    start = sunk.expand(2, -1, -1).clone()
+
+    def run(guidance):
+        return DDPMSampler(schedule).sample(keep, start.shape, None, noise=start, guidance=guidance,
+                                            generator=torch.Generator().manual_seed(1)).x0
+
+    plain, guided = run(None), run(PhysicsGuidance(objective, scale=2e4, clip=0.1))
+    assert (objective(plain) > 1e-2).all()
+    assert (objective(guided) < 0.5 * objective(plain)).all()

@@ -1,0 +1,143 @@
+"""The training loop: a smoke run learns, checkpoints round-trip, resume repeats the loss curve,
+two DDP processes compute the gradient of the same global batch as one process."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from conftest import run_cli
+from tiny_data import write_tiny_dataset
+
+from chairs_gen.errors import ChairsGenError
+from chairs_gen.models.pose_diffusion import PoseDiffusion
+from chairs_gen.train import run_training
+from chairs_gen.train.checkpoint import CheckpointError, check_fits, load_weights_into, read_config
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "training" / "smoke.toml"
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return write_tiny_dataset(tmp_path_factory.mktemp("tiny") / "data")
+
+
+def losses(run: Path) -> dict[int, float]:
+    records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    return {r["step"]: r["loss"] for r in records if "loss" in r}
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tiny, tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "smoke"
+    run_training("diffusion", SMOKE, data=str(tiny), out=out, progress=False,
+                 overrides={"train.steps": 60, "train.validate": False})
+    return out
+
+
+def test_smoke_run_learns_and_writes_a_checkpoint(smoke_run):
+    curve = losses(smoke_run)
+    first, last = curve[min(curve)], curve[max(curve)]
+    assert max(curve) == 60 and last < 0.8 * first  # it learns (noise-prediction loss starts near 1)
+    config = read_config(smoke_run / "checkpoint")
+    assert config["kind"] == "diffusion" and config["step"] == 60
+    assert config["model"]["interactions"] == ["none", "lean_back", "sit_upright"]
+    assert config["model"]["data"]["recipe"] == "tiny"
+
+
+def test_checkpoint_round_trip_and_mismatch_message(smoke_run, tiny):
+    config = read_config(smoke_run / "checkpoint")
+    model = PoseDiffusion.from_description(config["model"])
+    load_weights_into(model, smoke_run / "checkpoint")
+    again = PoseDiffusion.from_description(config["model"])
+    load_weights_into(again, smoke_run / "checkpoint")
+    for (name, a), b in zip(model.state_dict().items(), again.state_dict().values()):
+        assert torch.equal(a, b), name
+    # a model of another width does not fit: the message names what differs
+    wider = dict(config["model"])
+    wider["config"] = {**wider["config"], "denoiser": {**wider["config"]["denoiser"], "width": 96}}
+    other = PoseDiffusion.from_description(wider)
+    with pytest.raises(CheckpointError, match=r"shape mismatch: .* in the file vs .* in the model"):
+        load_weights_into(other, smoke_run / "checkpoint")
+    with pytest.raises(CheckpointError, match="missing 1 tensor"):
+        weights = dict(model.state_dict())
+        weights.pop(next(iter(weights)))
+        check_fits(model, weights, "test")
+
+
+def test_resume_repeats_the_uninterrupted_loss_curve(tiny, tmp_path):
+    settings = {"train.steps": 30, "train.checkpoint_every": 10, "train.validate": True}
+    run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "whole", progress=False, overrides=settings)
+    run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "parts", progress=False,
+                 overrides={**settings, "train.stop_at": 13})
+    assert max(losses(tmp_path / "parts")) == 10  # logged every 5 steps: 5, 10 before the stop at 13
+    run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "parts", progress=False, resume=True,
+                 overrides=settings)
+    whole, parts = losses(tmp_path / "whole"), losses(tmp_path / "parts")
+    assert sorted(whole) == sorted(parts)
+    for step in whole:
+        assert parts[step] == pytest.approx(whole[step], rel=1e-5, abs=1e-6), step
+    a = load_file(str(tmp_path / "whole" / "checkpoint" / "model.safetensors"))
+    b = load_file(str(tmp_path / "parts" / "checkpoint" / "model.safetensors"))
+    assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)
+
+
+def test_resume_and_restart_errors(smoke_run, tiny, tmp_path):
+    with pytest.raises(ChairsGenError, match="already holds a run"):
+        run_training("diffusion", SMOKE, data=str(tiny), out=smoke_run, progress=False)
+    with pytest.raises(ChairsGenError, match="no checkpoint to resume"):
+        run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "none", resume=True, progress=False)
+    with pytest.raises(ChairsGenError, match="cannot resume, the model differs: .*width"):
+        run_training("diffusion", SMOKE, data=str(tiny), out=smoke_run, resume=True, progress=False,
+                     overrides={"model.denoiser": {"width": 32, "depth": 2, "heads": 4}})
+
+
+def test_bad_recipes_are_one_line_errors(tiny, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SMOKE.read_text().replace("lr = 2e-3", "learning_rate = 2e-3"))
+    result = run_cli("train", "diffusion", "--config", str(bad), "--data", str(tiny), "--out", str(tmp_path / "r"))
+    assert result.returncode == 2 and "unknown key(s) learning_rate" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    result = run_cli("train", "prior", "--config", str(SMOKE), "--data", str(tiny), "--out", str(tmp_path / "r"))
+    assert result.returncode == 2 and "a diffusion recipe, not prior" in result.stderr
+
+
+def test_two_ddp_processes_give_the_gradient_of_one(tiny, tmp_path):
+    script = str(ROOT / "tests" / "ddp_gradients.py")
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    single = subprocess.run([sys.executable, script, str(SMOKE), str(tiny), str(tmp_path / "one.safetensors"), "8"],
+                            capture_output=True, text=True, env=env)
+    assert single.returncode == 0, single.stderr
+    double = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29533",
+                             script, str(SMOKE), str(tiny), str(tmp_path / "two.safetensors"), "8"],
+                            capture_output=True, text=True, env=env)
+    assert double.returncode == 0, double.stderr[-2000:]
+    one, two = load_file(str(tmp_path / "one.safetensors")), load_file(str(tmp_path / "two.safetensors"))
+    assert one.keys() == two.keys() and len(one) > 20
+    for name in one:
+        torch.testing.assert_close(two[name], one[name], rtol=1e-4, atol=1e-6, msg=name)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "training").glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_recipe_loads_and_builds(path):
+    from chairs_gen.body.params import BodyParams
+    from chairs_gen.train.config import load_recipe
+
+    recipe = load_recipe(path)
+    if recipe.kind == "diffusion":
+        from chairs_gen.models.pose_diffusion import build_pose_diffusion
+
+        model = build_pose_diffusion(recipe.model, BodyParams.identity(4), ["sit_upright"])
+        assert sum(p.numel() for p in model.parameters()) > 10_000
+    else:
+        from chairs_gen.models.prior import InteractionPrior, PriorConfig
+
+        InteractionPrior(PriorConfig.from_dict(recipe.model))
