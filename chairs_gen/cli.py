@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import warnings
 
@@ -181,6 +182,114 @@ def cmd_data_info(args) -> int:
     return 0
 
 
+def _load_sample_object(args):
+    """--object: a URDF, an object folder, a mesh, or DATASET_DIR:OBJECT_ID of a prepared dataset."""
+    from pathlib import Path
+
+    from chairs_gen.objects import load_object
+    from chairs_gen.objects.state import parse_state_args
+
+    path = args.object
+    head, sep, tail = path.rpartition(":")
+    if sep and Path(head, "manifest.json").is_file():
+        path = str(Path(head) / "objects" / tail)
+        if not Path(path).is_dir():
+            raise ChairsGenError(f"{head}: no object {tail!r} in this prepared dataset")
+    obj = load_object(path, up_axis=args.up_axis, front_axis=args.front_axis, scale=args.scale)
+    return obj, obj.state(parse_state_args(args.state))
+
+
+def cmd_sample(args) -> int:
+    import sys as _sys
+
+    from chairs_gen.body import load_body_model
+    from chairs_gen.sampling import (SampleSettings, default_model_dir, load_checkpoint_for_sampling,
+                                     sample_interactions, settings_metadata)
+
+    obj, state = _load_sample_object(args)
+    checkpoint = args.checkpoint or default_model_dir("diffusion")
+    if not args.checkpoint and not (checkpoint / "config.json").exists():
+        raise ChairsGenError("no default model is installed with this package; train one "
+                             "(chairs-gen train diffusion ...) and pass --checkpoint RUN/checkpoint")
+    model, num_points, config = load_checkpoint_for_sampling(checkpoint)
+    prior = None
+    if args.filter:
+        from chairs_gen.train.checkpoint import load_model
+
+        prior_dir = args.prior or default_model_dir("prior")
+        if args.prior or (prior_dir / "config.json").exists():
+            kind, prior = load_model(prior_dir)
+            if kind != "prior":
+                raise ChairsGenError(f"{prior_dir}: a {kind} checkpoint; --prior needs an interaction prior")
+    body = load_body_model(args.body or _body_spec_of(config["model"]["data"].get("body")))
+    settings = SampleSettings(n=args.n, interaction=args.interaction, sampler=args.sampler, steps=args.steps,
+                              cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
+                              filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
+                              max_contact=args.max_contact, max_prior_score=args.max_prior_score, refine=args.refine,
+                              seed=args.seed, trajectory=args.trajectory)
+    say = (lambda message: None) if args.quiet else (lambda message: print(message, file=_sys.stderr))
+    samples = sample_interactions(model, body, obj, state, settings, num_points=num_points, prior=prior, progress=say)
+    samples.metadata = {"object": obj.name, "object_source": obj.source, "state": obj.state_dict(state),
+                        "checkpoint": str(checkpoint), "prior": str(args.prior or "") or None, "body": body.name,
+                        "settings": settings_metadata(settings)}
+    report = samples.report
+    dropped = ", ".join(f"{k} {v}" for k, v in report["dropped"].items()) or "none"
+    print(f"drew {report['drawn']}, dropped {report['drawn'] - report['passed']} ({dropped}), kept {report['kept']}")
+    if report["kept"] < settings.n:
+        print(f"warning: only {report['kept']} of {settings.n} passed the filter; raise --oversample or the "
+              f"thresholds", file=_sys.stderr)
+    samples.save(args.out)
+    print(f"wrote {args.out}")
+    if args.rrd:
+        from chairs_gen.viz.samples import write_samples_recording
+
+        trajectory = [model.decode(step) for step in samples.trajectory] if samples.trajectory else None
+        write_samples_recording(args.rrd, obj, state, body, samples.params, samples.scores, overlay=args.overlay,
+                                trajectory=trajectory, title=f"{obj.name}: {report['kept']} samples")
+        _announce_recording(args.rrd, args.spawn)
+    return 0
+
+
+def _announce_recording(path, spawn: bool) -> None:
+    import shutil
+    import subprocess
+
+    if spawn and shutil.which("rerun") and (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        subprocess.Popen(["rerun", str(path)])
+        print(f"wrote {path}; opened the viewer")
+    else:
+        print(f"wrote {path}; open it with: rerun {path}")
+
+
+def cmd_view(args) -> int:
+    from chairs_gen.body import load_body_model
+    from chairs_gen.objects import load_object
+    from chairs_gen.sampling import load_samples
+    from chairs_gen.viz.samples import write_samples_recording
+
+    params, scores, metadata = load_samples(args.samples)
+    source = args.object or metadata.get("object_source")
+    if not source:
+        raise ChairsGenError(f"{args.samples}: no object recorded; give --object")
+    obj = load_object(source)
+    state = obj.state(metadata.get("state") or {})
+    body = load_body_model(args.body or _body_spec_of(metadata.get("body")))
+    write_samples_recording(args.rrd, obj, state, body, params, scores, overlay=args.overlay,
+                            title=f"{obj.name}: {params.batch_size} samples")
+    _announce_recording(args.rrd, args.spawn)
+    return 0
+
+
+def _body_spec_of(name: str | None) -> str | None:
+    """A body model's name back to a spec: 'open' stays, 'smplx-male' -> 'smplx::male'."""
+    if not name or name == "open":
+        return None
+    if name.startswith("smplx"):
+        gender = name.partition("-")[2]
+        return f"smplx::{gender}" if gender else "smplx"
+    return None
+
+
 def cmd_train(args) -> int:
     from chairs_gen.train import run_training
 
@@ -326,6 +435,51 @@ def build_parser() -> argparse.ArgumentParser:
     prepare.add_argument("--stride", type=_positive_int, default=5, help="COUCH: keep every STRIDE-th frame")
     _quiet_argument(prepare)
     prepare.set_defaults(func=cmd_data_prepare)
+    sample = commands.add_parser("sample", help="sample human poses for an object and its articulation state",
+                                 description="Sample SMPL-X bodies interacting with an object: diffusion model "
+                                             "(+ classifier-free and physics guidance), plausibility filter "
+                                             "(penetration, contact, interaction prior), optional refinement.")
+    sample.add_argument("--object", required=True, help="URDF, object folder, mesh (OBJ/PLY/STL/GLB) or "
+                                                        "DATASET_DIR:OBJECT_ID of a prepared dataset")
+    sample.add_argument("--state", nargs="*", metavar="NAME=VALUE", default=[], help="articulation state (rad or m)")
+    sample.add_argument("--up-axis", default="z", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: up axis")
+    sample.add_argument("--front-axis", default="x", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: front axis")
+    sample.add_argument("--scale", type=float, default=1.0, help="meshes: multiply coordinates by this")
+    sample.add_argument("--interaction", help="ask for one interaction (a pose program the model knows); default: open")
+    sample.add_argument("--n", type=_positive_int, default=16, help="samples to keep")
+    sample.add_argument("--checkpoint", help="diffusion checkpoint folder (default: the shipped model)")
+    sample.add_argument("--prior", help="interaction prior checkpoint (default: the shipped prior, if any)")
+    _body_argument(sample)
+    sample.add_argument("--sampler", choices=["ddim", "ddpm"], default="ddim")
+    sample.add_argument("--steps", type=_positive_int, default=20, help="DDIM steps")
+    sample.add_argument("--cfg-scale", type=float, default=1.0, help="classifier-free guidance scale (1: off)")
+    sample.add_argument("--guidance", action=argparse.BooleanOptionalAction, default=True,
+                        help="physics guidance (penetration + contact) while sampling")
+    sample.add_argument("--guidance-scale", type=float, default=1000.0)
+    sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=True,
+                        help="draw more candidates, drop implausible ones, keep the best --n")
+    sample.add_argument("--oversample", type=float, default=3.0, help="candidates drawn per kept sample (filter)")
+    sample.add_argument("--max-penetration", type=float, default=0.02, help="m, filter threshold (both ways)")
+    sample.add_argument("--max-contact", type=float, default=0.02, help="m, filter threshold on the contact value")
+    sample.add_argument("--max-prior-score", type=float, help="filter threshold on the prior score (default: rank only)")
+    sample.add_argument("--refine", action="store_true", help="run penetration removal on the kept samples")
+    sample.add_argument("--trajectory", action="store_true", help="log the denoising steps too (--rrd)")
+    sample.add_argument("--seed", type=int, default=0)
+    sample.add_argument("--out", default="samples.npz", help="output .npz (SMPL-X keys + scores + metadata)")
+    sample.add_argument("--rrd", help="also write a rerun recording")
+    sample.add_argument("--overlay", action="store_true", help="overlay the bodies on one object (default: a grid)")
+    sample.add_argument("--spawn", action="store_true", help="open the viewer when one can start")
+    _quiet_argument(sample)
+    sample.set_defaults(func=cmd_sample)
+    view = commands.add_parser("view", help="log saved samples to a rerun recording",
+                               description="Log a samples .npz (from `chairs-gen sample`) to a rerun recording.")
+    view.add_argument("samples", help="samples .npz")
+    view.add_argument("--rrd", required=True, help="output .rrd")
+    view.add_argument("--object", help="object (default: the one recorded in the samples file)")
+    _body_argument(view)
+    view.add_argument("--overlay", action="store_true")
+    view.add_argument("--spawn", action="store_true")
+    view.set_defaults(func=cmd_view)
     dinfo = dsub.add_parser("info", help="counts by split, family and program",
                             description="Print a prepared dataset's counts by split, family and program.")
     dinfo.add_argument("dir", help="prepared dataset folder (with manifest.json)")

@@ -141,3 +141,22 @@ def test_every_shipped_recipe_loads_and_builds(path):
         from chairs_gen.models.prior import InteractionPrior, PriorConfig
 
         InteractionPrior(PriorConfig.from_dict(recipe.model))
+
+
+def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
+    from chairs_gen.eval.prior import evaluate_prior
+    from chairs_gen.models.prior import InteractionPrior
+    from chairs_gen.train.checkpoint import load_model
+
+    recipe = ROOT / "training" / "prior.toml"
+    run_training("prior", recipe, data=str(tiny), out=tmp_path / "prior", progress=False,
+                 overrides={"train.steps": 6, "train.batch_size": 8, "train.log_every": 3})
+    kind, prior = load_model(tmp_path / "prior" / "checkpoint")
+    assert kind == "prior" and isinstance(prior, InteractionPrior) and not prior.training
+    result = evaluate_prior(tmp_path / "prior" / "checkpoint", tiny, "test")
+    assert result["pairs"] == 24 and 0.0 <= result["auroc"] <= 1.0
+    assert result["score_real"] > 0 and result["score_perturbed"] > 0
+    run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "d", progress=False,
+                 overrides={"train.steps": 2, "train.validate": False})
+    with pytest.raises(ChairsGenError, match="not an interaction prior"):
+        evaluate_prior(tmp_path / "d" / "checkpoint", tiny)

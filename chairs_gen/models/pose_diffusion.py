@@ -101,7 +101,11 @@ class PoseDiffusion(nn.Module):
     # ------------------------------------------------------------------ conditioning
     def condition(self, batch: dict, interaction_drop: Tensor | None = None) -> Condition:
         encoded = self.encoder(batch["points"], batch["normals"], batch["part_labels"], batch.get("fps_indices"))
-        return Condition(object_tokens=encoded.tokens, object_centres=encoded.centres,
+        tokens, centres = encoded.tokens, encoded.centres
+        n = batch["joint_values"].shape[0]
+        if tokens.shape[0] == 1 and n > 1:  # one object surface shared by the batch: encode it once
+            tokens, centres = tokens.expand(n, -1, -1), centres.expand(n, -1, -1)
+        return Condition(object_tokens=tokens, object_centres=centres,
                          joint_values=batch["joint_values"], joint_mask=batch["joint_mask"],
                          joint_types=batch["joint_types"], interaction=batch["interaction_index"],
                          interaction_drop=interaction_drop)

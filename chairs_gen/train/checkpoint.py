@@ -170,3 +170,25 @@ def describe_config_difference(old: dict, new: dict, prefix: str = "") -> list[s
         elif a != b:
             out.append(f"{name}: {a!r} -> {b!r}")
     return out
+
+
+def load_model(directory: str | os.PathLike):
+    """(kind, model) from a checkpoint folder, in eval mode: a `PoseDiffusion` or an
+    `InteractionPrior`, rebuilt from its config and checked against the weights."""
+    config = read_config(directory)
+    kind = config.get("kind")
+    if kind == "diffusion":
+        from chairs_gen.models.pose_diffusion import PoseDiffusion
+
+        model = PoseDiffusion.from_description(config["model"])
+        load_weights_into(model, directory)
+    elif kind == "prior":
+        from chairs_gen.models.prior import InteractionPrior, PriorConfig
+
+        model = InteractionPrior(PriorConfig.from_dict(config["model"]["config"]))
+        weights = {k.removeprefix("prior."): v for k, v in read_weights(directory).items()}
+        check_fits(model, weights, str(directory))
+        model.load_state_dict(weights)
+    else:
+        raise CheckpointError(f"{directory}: unknown model kind {kind!r}")
+    return kind, model.eval()

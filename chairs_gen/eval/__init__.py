@@ -1,0 +1,1 @@
+"""Evaluation: metrics of sampled interactions and of the interaction prior, comparison reports."""

@@ -1,0 +1,207 @@
+"""Sampling interactions for one object at one articulation state: draw candidates from the
+diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
+penetration depth, body-side penetration, contact value, interaction prior score), drop those
+over the thresholds, rank the rest and keep `n`; optionally refine the kept ones by penetration
+removal. Used by `chairs-gen sample` and by evaluation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from chairs_gen.body.model import BodyModel
+from chairs_gen.body.params import BodyParams
+from chairs_gen.body.voxels import voxelize
+from chairs_gen.data.prepared import MAX_JOINTS
+from chairs_gen.errors import ChairsGenError
+from chairs_gen.interaction.measures import score_interactions
+from chairs_gen.objects.articulated import ArticulatedObject
+
+SAMPLERS = ("ddim", "ddpm")
+# the scores of a sample and what "over the threshold" means for each
+SCORE_KEYS = ("penetration_depth", "body_penetration_max", "contact_value", "non_collision", "contact", "prior_score")
+
+
+@dataclass
+class SampleSettings:
+    n: int = 16
+    interaction: str | None = None  # a pose program / instruction the model knows; None: left open
+    sampler: str = "ddim"
+    steps: int = 20  # DDIM steps (DDPM always runs the whole schedule)
+    eta: float = 0.0
+    cfg_scale: float = 1.0  # classifier-free guidance; 1: plain conditional
+    guidance: bool = True  # physics guidance (penetration + contact through the body and the SDF)
+    guidance_scale: float = 1000.0
+    guidance_clip: float = 0.1
+    filter: bool = True
+    oversample: float = 3.0  # with the filter: candidates drawn per kept sample
+    max_penetration: float = 0.02  # m, CHAIRS penetration depth (object inside the body)
+    max_body_penetration: float = 0.02  # m, body inside the object
+    max_contact: float = 0.02  # m, contact value (shortest body-object distance)
+    max_prior_score: float | None = None  # ||mu|| of the prior; None: ranked by, never dropped for
+    refine: bool = False
+    seed: int = 0
+    trajectory: bool = False
+
+    def __post_init__(self):
+        if self.sampler not in SAMPLERS:
+            raise ChairsGenError(f"unknown sampler {self.sampler!r}; choose one of {', '.join(SAMPLERS)}")
+        if self.n <= 0 or self.steps <= 0 or self.oversample < 1:
+            raise ChairsGenError("--n and --steps must be positive and the oversampling at least 1")
+
+
+@dataclass
+class Samples:
+    params: BodyParams
+    scores: dict[str, np.ndarray]
+    report: dict  # drawn, kept, dropped by reason
+    metadata: dict = field(default_factory=dict)
+    trajectory: list[torch.Tensor] | None = None  # denoising steps, tokens (S, B, T, D) of the kept samples
+
+    def save(self, path: str | os.PathLike) -> None:
+        """`.npz`: the SMPL-X keys, every score, `metadata` (JSON string); written atomically."""
+        extra = {f"score_{k}": v for k, v in self.scores.items()}
+        extra["metadata"] = np.array(json.dumps({**self.metadata, "report": self.report}))
+        self.params.save(path, **extra)
+
+
+def load_samples(path: str | os.PathLike) -> tuple[BodyParams, dict[str, np.ndarray], dict]:
+    """(params, scores, metadata) from a file `Samples.save` wrote."""
+    keys = None
+    with np.load(path, allow_pickle=False) as data:
+        keys = set(data.files)
+        scores = {k.removeprefix("score_"): data[k] for k in keys if k.startswith("score_")}
+        metadata = json.loads(str(data["metadata"])) if "metadata" in keys else {}
+    params = BodyParams.load(path, extra_keys={k for k in keys if k.startswith("score_")} | {"metadata"})
+    return params, scores, metadata
+
+
+def condition_batch(obj: ArticulatedObject, state: torch.Tensor, num_points: int, batch: int,
+                    interaction_index: int) -> dict:
+    """The model inputs for `batch` samples of one object at one state (the surface is shared)."""
+    surface = obj.surface_points(state[None], num_points, seed=0)
+    j = obj.num_joints
+    if j > MAX_JOINTS:
+        raise ChairsGenError(f"{obj.name}: {j} movable joints; the models take at most {MAX_JOINTS}")
+    values, types = torch.zeros(batch, MAX_JOINTS), torch.zeros(batch, MAX_JOINTS, dtype=torch.long)
+    values[:, :j], types[:, :j] = state, obj.joint_type_codes
+    return {"points": surface.points, "normals": surface.normals, "part_labels": surface.labels[None],
+            "joint_values": values, "joint_mask": (torch.arange(MAX_JOINTS) < j).expand(batch, -1),
+            "joint_types": types, "interaction_index": torch.full((batch,), interaction_index, dtype=torch.long)}
+
+
+def prior_scores(prior, body: BodyModel, vertices: torch.Tensor, joints: torch.Tensor, params: BodyParams,
+                 obj: ArticulatedObject, state: torch.Tensor, chunk: int = 32) -> torch.Tensor:
+    """The interaction prior's ||mu|| for each body (lower = more plausible)."""
+    resolutions = prior.config.resolutions
+    surface = obj.surface_points(state[None], 30000, seed=0)
+    scores = []
+    for start in range(0, len(vertices), chunk):
+        part = slice(start, start + chunk)
+        grids = voxelize(vertices[part], body.faces, joints[part, 0], params.global_orient[part],
+                         (surface.points, surface.normals), resolutions)
+        with torch.no_grad():
+            scores.append(prior.score(grids.object[resolutions[0]][:, None].float(),
+                                      [grids.body[r][:, None].float() for r in resolutions]))
+    return torch.cat(scores)
+
+
+def score_samples(body: BodyModel, params: BodyParams, obj: ArticulatedObject, state: torch.Tensor,
+                  prior=None) -> dict[str, np.ndarray]:
+    with torch.no_grad():
+        out = body(params)
+    scores = score_interactions(out.vertices, body.faces, obj, state).as_dict()
+    scores = {"penetration_depth": scores["penetration_depth"], "body_penetration_max": scores["body_penetration_max"],
+              "contact_value": scores["contact_value"], "non_collision": scores["non_collision"],
+              "contact": scores["contact"]}
+    if prior is not None:
+        scores["prior_score"] = prior_scores(prior, body, out.vertices, out.joints, params, obj, state).numpy()
+    return scores
+
+
+def _drop_reasons(scores: dict[str, np.ndarray], settings: SampleSettings) -> dict[str, np.ndarray]:
+    reasons = {"penetration_depth": scores["penetration_depth"] > settings.max_penetration,
+               "body_penetration": scores["body_penetration_max"] > settings.max_body_penetration,
+               "no_contact": scores["contact_value"] > settings.max_contact}
+    if settings.max_prior_score is not None and "prior_score" in scores:
+        reasons["prior_score"] = scores["prior_score"] > settings.max_prior_score
+    return reasons
+
+
+def ranking_key(scores: dict[str, np.ndarray]) -> np.ndarray:
+    """Lower is better: penetration (both ways) and contact in metres, plus the prior score
+    scaled to a few centimetres per unit when there is a prior."""
+    key = scores["penetration_depth"] + scores["body_penetration_max"] + scores["contact_value"]
+    if "prior_score" in scores:
+        key = key + 0.01 * scores["prior_score"]
+    return key
+
+
+def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, settings: SampleSettings,
+                        *, num_points: int, prior=None, progress=None) -> Samples:
+    """Draw, score, filter, rank and (optionally) refine; see the module docstring."""
+    from chairs_gen.interaction.removal import remove_penetration
+    from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, PhysicsGuidance
+    from chairs_gen.models.guidance import InteractionObjective
+
+    state = obj.as_states(state)[0]
+    drawn = math.ceil(settings.n * settings.oversample) if settings.filter else settings.n
+    batch = condition_batch(obj, state, num_points, drawn, model.interaction_index(settings.interaction))
+    sampler = (DDIMSampler(model.schedule, steps=settings.steps, eta=settings.eta) if settings.sampler == "ddim"
+               else DDPMSampler(model.schedule))
+    guidance = None
+    if settings.guidance:
+        objective = InteractionObjective(body, model.tokenizer, obj, state[None])
+        guidance = PhysicsGuidance(objective, scale=settings.guidance_scale, clip=settings.guidance_clip)
+    generator = torch.Generator().manual_seed(settings.seed)
+    if progress:
+        progress(f"drawing {drawn} candidates ({settings.sampler}{'-' + str(settings.steps) if settings.sampler == 'ddim' else ''})")
+    params, result = model.sample(batch, sampler, cfg_scale=settings.cfg_scale, guidance=guidance, generator=generator,
+                                  record_trajectory=settings.trajectory)
+    if progress:
+        progress("scoring")
+    scores = score_samples(body, params, obj, state, prior)
+    reasons = _drop_reasons(scores, settings) if settings.filter else {}
+    dropped = np.zeros(drawn, dtype=bool)
+    for mask in reasons.values():
+        dropped |= mask
+    order = [i for i in np.argsort(ranking_key(scores), kind="stable") if not dropped[i]][: settings.n]
+    report = {"drawn": drawn, "passed": int((~dropped).sum()), "kept": len(order),
+              "dropped": {name: int(mask.sum()) for name, mask in reasons.items()}}
+    keep = torch.as_tensor(order, dtype=torch.long)
+    params = params.map(lambda t: t[keep])
+    scores = {k: v[order] for k, v in scores.items()}
+    if settings.refine and len(order):
+        if progress:
+            progress("refining (penetration removal)")
+        params = remove_penetration(params, body, obj, state)
+        scores = score_samples(body, params, obj, state, prior)
+    trajectory = [step[keep] for step in result.trajectory] if result.trajectory is not None else None
+    return Samples(params, scores, report, trajectory=trajectory)
+
+
+def load_checkpoint_for_sampling(directory: str | os.PathLike):
+    """(model, num_points, description) of a diffusion checkpoint."""
+    from chairs_gen.train.checkpoint import load_model, read_config
+
+    kind, model = load_model(directory)
+    if kind != "diffusion":
+        raise ChairsGenError(f"{directory}: a {kind} checkpoint; --checkpoint needs a diffusion model")
+    config = read_config(directory)
+    return model, int(config["recipe"]["data"]["num_points"]), config
+
+
+def settings_metadata(settings: SampleSettings) -> dict:
+    return asdict(settings)
+
+
+def default_model_dir(kind: str) -> Path:
+    """The shipped default checkpoint of `kind` ("diffusion" or "prior") inside the package."""
+    return Path(__file__).resolve().parent / "assets" / "models" / kind

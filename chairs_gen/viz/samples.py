@@ -1,0 +1,111 @@
+"""Logging sampled (or ground-truth) interactions to rerun.
+
+Layout: one grid cell per sample under `/samples/<i>` (the object at the sample's state + the
+body), side by side on a grid, or all overlaid on one object. Bodies are coloured by plausibility
+(green: penetration and contact within 2 cm; amber: one of them over; red: both), scores are
+logged as `AnyValues` on each sample (readable in the selection panel), as scalars over the
+`sample` timeline (plotted, sortable) and as a markdown table. With a trajectory, the bodies are
+also logged per denoising step on the `denoising_step` timeline.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+import torch
+
+from chairs_gen.body.model import BodyModel
+from chairs_gen.body.params import BodyParams
+from chairs_gen.objects.articulated import ArticulatedObject
+from chairs_gen.viz.objects import log_object
+from chairs_gen.viz.recording import recording
+
+PLAUSIBLE, ONE_OVER, BOTH_OVER = (90, 200, 120), (240, 180, 60), (220, 80, 70)
+THRESHOLD = 0.02  # m: the plausible rate's penetration and contact limits
+
+
+def plausibility_colors(scores: dict[str, np.ndarray], count: int) -> list[tuple[int, int, int]]:
+    if "penetration_depth" not in scores or "contact_value" not in scores:
+        return [(120, 170, 230)] * count
+    over = ((scores["penetration_depth"] > THRESHOLD).astype(int) + (scores["contact_value"] > THRESHOLD).astype(int))
+    return [(PLAUSIBLE, ONE_OVER, BOTH_OVER)[int(k)] for k in over]
+
+
+def grid_offsets(count: int, spacing: float) -> np.ndarray:
+    """(count, 3) cell offsets on a near-square grid in the XY plane, rows along +Y."""
+    columns = max(1, math.ceil(math.sqrt(count)))
+    return np.array([[(i % columns) * spacing, (i // columns) * spacing, 0.0] for i in range(count)])
+
+
+def score_table(scores: dict[str, np.ndarray]) -> str:
+    names = list(scores)
+    lines = ["| sample | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    count = len(next(iter(scores.values()))) if scores else 0
+    for i in range(count):
+        lines.append(f"| {i} | " + " | ".join(f"{float(scores[k][i]):.4f}" for k in names) + " |")
+    return "\n".join(lines)
+
+
+def log_samples(rec: rr.RecordingStream, obj: ArticulatedObject, states: torch.Tensor, body: BodyModel,
+                params: BodyParams, scores: dict[str, np.ndarray] | None = None, *, overlay: bool = False,
+                spacing: float = 2.0, points: bool = False, trajectory: list[BodyParams] | None = None,
+                title: str = "samples") -> None:
+    """Log `params` (K bodies) with `obj` at `states` ((J,) shared or (K, J) per sample)."""
+    scores = scores or {}
+    count = params.batch_size
+    states = obj.as_states(states)
+    if states.shape[0] == 1:
+        states = states.expand(count, -1)
+    offsets = np.zeros((count, 3)) if overlay else grid_offsets(count, spacing)
+    colors = plausibility_colors(scores, count)
+    with torch.no_grad():
+        out = body(params)
+    faces = body.faces.cpu().numpy().astype(np.uint32)
+    shared_object = overlay  # overlaid: one object (at the first sample's state)
+    if shared_object:
+        log_object(rec, obj, states[0], entity="samples/object", points=points)
+    for i in range(count):
+        cell = f"samples/{i}"
+        rec.log(cell, rr.Transform3D(translation=offsets[i].astype(np.float32)), static=True)
+        if not shared_object:
+            log_object(rec, obj, states[i], entity=f"{cell}/object", points=points)
+        rec.log(f"{cell}/body", rr.Mesh3D(vertex_positions=out.vertices[i].cpu().numpy().astype(np.float32),
+                                          triangle_indices=faces, albedo_factor=colors[i]), static=True)
+        values = {k: float(v[i]) for k, v in scores.items()}
+        if values:
+            rec.log(f"{cell}/body", rr.AnyValues(**values), static=True)
+    for i in range(count):  # scores over the sample timeline: plotted and sortable
+        rec.set_time("sample", sequence=i)
+        for name, values in scores.items():
+            rec.log(f"scores/{name}", rr.Scalars(float(values[i])))
+    rec.reset_time()
+    if scores:
+        rec.log("score_table", rr.TextDocument(f"## {title}\n\n" + score_table(scores),
+                                               media_type=rr.MediaType.MARKDOWN), static=True)
+    for step, step_params in enumerate(trajectory or []):
+        rec.set_time("denoising_step", sequence=step)
+        with torch.no_grad():
+            vertices = body(step_params).vertices.cpu().numpy()
+        for i in range(count):
+            rec.log(f"samples/{i}/denoising", rr.Mesh3D(vertex_positions=vertices[i].astype(np.float32),
+                                                        triangle_indices=faces, albedo_factor=(150, 150, 230)))
+    rec.reset_time()
+
+
+def samples_blueprint(with_scores: bool) -> rrb.Blueprint:
+    main = rrb.Spatial3DView(origin="/", name="samples", contents=["/samples/**"])
+    if not with_scores:
+        return rrb.Blueprint(main, collapse_panels=True)
+    side = rrb.Vertical(rrb.TimeSeriesView(origin="/scores", name="scores by sample"),
+                        rrb.TextDocumentView(origin="/score_table", name="score table"))
+    return rrb.Blueprint(rrb.Horizontal(main, side, column_shares=[3, 1]), collapse_panels=False)
+
+
+def write_samples_recording(path: str | os.PathLike, obj: ArticulatedObject, states, body: BodyModel,
+                            params: BodyParams, scores: dict[str, np.ndarray] | None = None, **options) -> None:
+    with recording(path, samples_blueprint(bool(scores))) as rec:
+        log_samples(rec, obj, states, body, params, scores, **options)

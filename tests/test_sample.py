@@ -1,0 +1,107 @@
+"""`chairs-gen sample` and `chairs-gen view`: candidates are drawn, scored, filtered and ranked as
+documented; the outputs round-trip; the recording opens in the real viewer and shows the scene."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from tiny_data import write_tiny_dataset
+
+from chairs_gen.sampling import load_samples, ranking_key
+from chairs_gen.train import run_training
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    base = tmp_path_factory.mktemp("sample")
+    data = write_tiny_dataset(base / "data")
+    run_training("diffusion", ROOT / "training" / "smoke.toml", data=str(data), out=base / "run", progress=False,
+                 overrides={"train.steps": 20, "train.validate": False})
+    return data, base / "run" / "checkpoint"
+
+
+def test_sample_filters_ranks_and_saves(trained, tmp_path):
+    data, checkpoint = trained
+    out = tmp_path / "s.npz"
+    result = run_cli("sample", "--object", f"{data}:office_chair_0_002", "--state", "seat_lift=0.05",
+                     "--checkpoint", str(checkpoint), "--n", "4", "--oversample", "4", "--max-penetration", "0.05",
+                     "--max-contact", "0.05", "--out", str(out), "--seed", "3", "--quiet")
+    assert result.returncode == 0, result.stderr
+    params, scores, metadata = load_samples(out)
+    report = metadata["report"]
+    assert report["drawn"] == 16 and report["kept"] == params.batch_size <= 4
+    assert f"drew 16, dropped {16 - report['passed']}" in result.stdout
+    # everything kept is within the thresholds and sorted best first
+    assert (scores["penetration_depth"] <= 0.05).all() and (scores["body_penetration_max"] <= 0.05).all()
+    assert (scores["contact_value"] <= 0.05).all()
+    key = ranking_key(scores)
+    assert np.all(np.diff(key) >= 0)
+    assert metadata["state"]["seat_lift"] == pytest.approx(0.05)
+    assert metadata["settings"]["sampler"] == "ddim" and metadata["settings"]["seed"] == 3
+
+
+def test_sample_without_filter_keeps_every_draw_and_is_deterministic(trained, tmp_path):
+    data, checkpoint = trained
+    args = ["sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "3",
+            "--no-filter", "--no-guidance", "--sampler", "ddpm", "--quiet"]
+    assert run_cli(*args, "--out", str(tmp_path / "a.npz")).returncode == 0
+    assert run_cli(*args, "--out", str(tmp_path / "b.npz")).returncode == 0
+    a, scores_a, meta = load_samples(tmp_path / "a.npz")
+    b, _, _ = load_samples(tmp_path / "b.npz")
+    assert a.batch_size == 3 and meta["report"]["drawn"] == 3
+    np.testing.assert_array_equal(a.transl.numpy(), b.transl.numpy())
+
+
+def test_sample_bad_input_is_one_line(trained, tmp_path):
+    data, checkpoint = trained
+    cases = [
+        (["--interaction", "juggle"], "unknown interaction 'juggle'"),
+        (["--state", "no_such_joint=1"], "no_such_joint"),
+        (["--checkpoint", str(tmp_path)], "not a checkpoint"),
+    ]
+    for extra, message in cases:
+        args = ["sample", "--object", f"{data}:office_chair_0_002", "--out", str(tmp_path / "x.npz")]
+        if "--checkpoint" not in extra:
+            args += ["--checkpoint", str(checkpoint)]
+        result = run_cli(*args, *extra)
+        assert result.returncode == 2 and message in result.stderr, result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_view_recording_opens_in_the_viewer_and_shows_the_scene(trained, tmp_path):
+    data, checkpoint = trained
+    samples = tmp_path / "s.npz"
+    assert run_cli("sample", "--object", f"{data}:dining_chair_0_000", "--checkpoint", str(checkpoint), "--n", "2",
+                   "--no-filter", "--out", str(samples), "--quiet").returncode == 0
+    rrd = tmp_path / "view.rrd"
+    result = run_cli("view", str(samples), "--rrd", str(rrd))
+    assert result.returncode == 0, result.stderr
+    assert f"rerun {rrd}" in result.stdout
+    rerun = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
+    verify = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stderr
+    shot = tmp_path / "shot.png"
+    render = subprocess.run([rerun, "--headless", "--window-size", "1600x1000", "--screenshot-to", str(shot), str(rrd)],
+                            capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    if not shot.exists():
+        pytest.skip(f"the viewer cannot render here (needs libvulkan1 + mesa-vulkan-drivers): {render.stderr[-300:]}")
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(shot).convert("RGB")).reshape(-1, 3).astype(int)
+
+    def share(color, tolerance=40):
+        return float((np.abs(pixels - np.array(color)).max(1) < tolerance).mean())
+
+    seat, body_colors = (233, 196, 106), [(90, 200, 120), (240, 180, 60), (220, 80, 70)]
+    assert share(seat) > 0.001  # the seat, in its category colour
+    assert max(share(c) for c in body_colors) > 0.005  # bodies, in a plausibility colour
