@@ -75,7 +75,7 @@ def main() -> None:
             row(f"sample 32, DDPM-100, {model.config.network}", ddpm, "< 5000")
             cfg = timed(lambda: model.sample(one, DDIMSampler(model.schedule, steps=20), cfg_scale=2.0,
                                              generator=generator()), args.repeats, warmup=1)
-            row(f"sample 32, DDIM-20 + classifier-free guidance", cfg, "")
+            row("sample 32, DDIM-20 + classifier-free guidance", cfg, "")
             objective = InteractionObjective(body, model.tokenizer, obj, state[None])
             guided = timed(lambda: model.sample(one, DDIMSampler(model.schedule, steps=20), generator=generator(),
                                                 guidance=PhysicsGuidance(objective, scale=1e3)),

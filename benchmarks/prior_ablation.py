@@ -39,7 +39,7 @@ def main() -> None:
             run_training("prior", ROOT / "training" / f"{name}.toml", data=args.data, out=run, overrides=overrides)
         seconds = time.perf_counter() - start
         results[name] = {**evaluate_prior(run / CHECKPOINT_DIR, args.data, args.split), "train_seconds": round(seconds)}
-    print(f"| model | split | pairs | AUROC | score real | score perturbed | train s |")
+    print("| model | split | pairs | AUROC | score real | score perturbed | train s |")
     print("|---|---|---|---|---|---|---|")
     for name, r in results.items():
         print(f"| {name} | {r['split']} | {r['pairs']} | {r['auroc']:.3f} | {r['score_real']:.3f} | "

@@ -3,7 +3,6 @@ documented; the outputs round-trip; the recording opens in the real viewer and s
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 from pathlib import Path
