@@ -203,6 +203,7 @@ def cmd_sample(args) -> int:
     import sys as _sys
 
     from chairs_gen.body import load_body_model
+    from chairs_gen.body.load import spec_of_model_name
     from chairs_gen.sampling import (SampleSettings, default_model_dir, load_checkpoint_for_sampling,
                                      sample_interactions, settings_metadata)
 
@@ -221,7 +222,7 @@ def cmd_sample(args) -> int:
             kind, prior = load_model(prior_dir)
             if kind != "prior":
                 raise ChairsGenError(f"{prior_dir}: a {kind} checkpoint; --prior needs an interaction prior")
-    body = load_body_model(args.body or _body_spec_of(config["model"]["data"].get("body")))
+    body = load_body_model(args.body or spec_of_model_name(config["model"]["data"].get("body")))
     settings = SampleSettings(n=args.n, interaction=args.interaction, sampler=args.sampler, steps=args.steps,
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
                               filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
@@ -263,6 +264,7 @@ def _announce_recording(path, spawn: bool) -> None:
 
 def cmd_view(args) -> int:
     from chairs_gen.body import load_body_model
+    from chairs_gen.body.load import spec_of_model_name
     from chairs_gen.objects import load_object
     from chairs_gen.sampling import load_samples
     from chairs_gen.viz.samples import write_samples_recording
@@ -273,21 +275,90 @@ def cmd_view(args) -> int:
         raise ChairsGenError(f"{args.samples}: no object recorded; give --object")
     obj = load_object(source)
     state = obj.state(metadata.get("state") or {})
-    body = load_body_model(args.body or _body_spec_of(metadata.get("body")))
+    body = load_body_model(args.body or spec_of_model_name(metadata.get("body")))
     write_samples_recording(args.rrd, obj, state, body, params, scores, overlay=args.overlay,
                             title=f"{obj.name}: {params.batch_size} samples")
     _announce_recording(args.rrd, args.spawn)
     return 0
 
 
-def _body_spec_of(name: str | None) -> str | None:
-    """A body model's name back to a spec: 'open' stays, 'smplx-male' -> 'smplx::male'."""
-    if not name or name == "open":
+def _prior_or_none(path):
+    if not path:
         return None
-    if name.startswith("smplx"):
-        gender = name.partition("-")[2]
-        return f"smplx::{gender}" if gender else "smplx"
-    return None
+    from chairs_gen.train.checkpoint import load_model
+
+    kind, prior = load_model(path)
+    if kind != "prior":
+        raise ChairsGenError(f"{path}: a {kind} checkpoint; --prior needs an interaction prior")
+    return prior
+
+
+def cmd_evaluate(args) -> int:
+    from tqdm import tqdm
+
+    from chairs_gen.eval.evaluate import evaluate
+    from chairs_gen.files import write_json
+
+    bar = tqdm(desc="evaluate", unit="set", disable=args.quiet)
+    result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
+                      prior=_prior_or_none(args.prior), seed=args.seed, progress=lambda _: bar.update())
+    bar.close()
+    for variant, values in result["variants"].items():
+        overall = values["overall"]
+        print(f"{variant}: " + (", ".join(f"{k} {v:.4g}" for k, v in overall.items()) if overall["samples"]
+                                else "no sample passed the filter"))
+    if args.json:
+        write_json(args.json, {k: v for k, v in result.items()})
+        print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from tqdm import tqdm
+
+    from chairs_gen.eval.evaluate import compare
+
+    runs = {}
+    for item in args.run:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise ChairsGenError(f"--run {item!r}: expected NAME=CHECKPOINT")
+        runs[name] = path
+    bar = tqdm(desc="compare", unit="set", disable=args.quiet)
+    compare(runs, args.data, args.out, split=args.split, n=args.n, variants=args.variant, seed=args.seed,
+            progress=lambda _: bar.update())
+    bar.close()
+    print(f"wrote {args.out}/report.md, plots and samples.rrd")
+    return 0
+
+
+def cmd_data_view(args) -> int:
+    import numpy as np
+    import torch
+
+    from chairs_gen.body import load_body_model
+    from chairs_gen.body.load import spec_of_model_name
+    from chairs_gen.data import PreparedDataset, read_manifest
+    from chairs_gen.viz.samples import write_samples_recording
+
+    manifest = read_manifest(args.dir)
+    dataset = PreparedDataset(args.dir, args.split, num_points=256)
+    ids = sorted({object_id for object_id, _ in dataset.rows})
+    if not ids:
+        raise ChairsGenError(f"{args.dir}: the {args.split!r} split is empty")
+    object_id = args.object or ids[0]
+    if object_id not in ids:
+        raise ChairsGenError(f"{args.dir}: no object {object_id!r} in the {args.split} split; objects: {', '.join(ids)}")
+    rows = [i for i, (o, _) in enumerate(dataset.rows) if o == object_id][: args.n]
+    params = dataset.body_params().map(lambda t: t[torch.tensor(rows)])
+    data = dataset.shards[object_id]
+    states = torch.as_tensor(np.stack([data["joint_values"][dataset.rows[i][1]] for i in rows]))
+    body = load_body_model(args.body or spec_of_model_name(manifest.get("body")))
+    programs = [str(data["program"][dataset.rows[i][1]]) for i in rows]
+    write_samples_recording(args.rrd, dataset.object(object_id), states, body, params, None,
+                            title=f"{object_id}: {len(rows)} ground-truth interactions ({', '.join(sorted(set(programs)))})")
+    _announce_recording(args.rrd, False)
+    return 0
 
 
 def cmd_train(args) -> int:
@@ -480,6 +551,44 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--overlay", action="store_true")
     view.add_argument("--spawn", action="store_true")
     view.set_defaults(func=cmd_view)
+    dview = dsub.add_parser("view", help="log a prepared dataset's ground-truth interactions to rerun",
+                            description="Log one object's ground-truth interactions (the object at each sample's "
+                                        "articulation state + the body) to a rerun recording.")
+    dview.add_argument("dir", help="prepared dataset folder")
+    dview.add_argument("--object", help="object id (default: the split's first)")
+    dview.add_argument("--split", default="train", choices=["train", "val", "test"])
+    dview.add_argument("--n", type=_positive_int, default=16, help="interactions to show")
+    dview.add_argument("--rrd", required=True)
+    _body_argument(dview)
+    dview.set_defaults(func=cmd_data_view)
+    evaluate = commands.add_parser("evaluate", help="measure a diffusion checkpoint on a prepared split",
+                                   description="Sample a checkpoint on every object of a split and report "
+                                               "penetration, contact, plausible rate, diversity (APD), coverage "
+                                               "and precision, with and without guidance and filter.")
+    evaluate.add_argument("--checkpoint", required=True)
+    evaluate.add_argument("--data", required=True, help="prepared dataset folder")
+    evaluate.add_argument("--split", default="test", choices=["train", "val", "test"])
+    evaluate.add_argument("--n", type=_positive_int, default=32, help="samples per object")
+    evaluate.add_argument("--variant", nargs="*", default=["plain", "guided", "filtered", "guided+filtered"],
+                          choices=["plain", "guided", "filtered", "guided+filtered"])
+    evaluate.add_argument("--prior", help="interaction prior checkpoint (adds the prior score; the filter ranks by it)")
+    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--json", help="write every number (per object and overall) to this JSON file")
+    _quiet_argument(evaluate)
+    evaluate.set_defaults(func=cmd_evaluate)
+    comp = commands.add_parser("compare", help="compare runs on the same objects, seeds and sample counts",
+                               description="Evaluate several checkpoints on the same data and write report.md "
+                                           "(one table, best values marked), PNG plots and one .rrd.")
+    comp.add_argument("--run", nargs="+", required=True, metavar="NAME=CHECKPOINT")
+    comp.add_argument("--data", required=True)
+    comp.add_argument("--split", default="test", choices=["train", "val", "test"])
+    comp.add_argument("--n", type=_positive_int, default=16)
+    comp.add_argument("--variant", nargs="*", default=["plain", "guided+filtered"],
+                      choices=["plain", "guided", "filtered", "guided+filtered"])
+    comp.add_argument("--seed", type=int, default=0)
+    comp.add_argument("--out", required=True, help="report folder")
+    _quiet_argument(comp)
+    comp.set_defaults(func=cmd_compare)
     dinfo = dsub.add_parser("info", help="counts by split, family and program",
                             description="Print a prepared dataset's counts by split, family and program.")
     dinfo.add_argument("dir", help="prepared dataset folder (with manifest.json)")

@@ -104,3 +104,46 @@ def test_view_recording_opens_in_the_viewer_and_shows_the_scene(trained, tmp_pat
     seat, body_colors = (233, 196, 106), [(90, 200, 120), (240, 180, 60), (220, 80, 70)]
     assert share(seat) > 0.001  # the seat, in its category colour
     assert max(share(c) for c in body_colors) > 0.005  # bodies, in a plausibility colour
+
+
+def test_metrics_against_known_sets():
+    import torch
+
+    from chairs_gen.eval.metrics import apd, coverage, precision
+
+    base = torch.randn(22, 3)
+    shifted = torch.stack([base, base + torch.tensor([0.3, 0.0, 0.0])])  # two poses 0.3 m apart, every joint
+    assert apd(shifted) == pytest.approx(0.3, abs=1e-6)
+    assert apd(shifted[:1]) == 0.0
+    truth = torch.stack([base, base + torch.tensor([0.0, 1.0, 0.0])])
+    # samples: both at `base`; ground truth: base and 1 m away
+    samples = torch.stack([base, base])
+    assert precision(samples, truth) == pytest.approx(0.0, abs=1e-6)  # every sample is on a real pose
+    assert coverage(samples, truth) == pytest.approx(0.5, abs=1e-6)  # half the real poses are 1 m from any sample
+
+
+def test_evaluate_compare_and_data_view(trained, tmp_path):
+    data, checkpoint = trained
+    out = tmp_path / "eval.json"
+    result = run_cli("evaluate", "--checkpoint", str(checkpoint), "--data", str(data), "--n", "2",
+                     "--variant", "plain", "filtered", "--json", str(out), "--quiet")
+    assert result.returncode == 0, result.stderr
+    report = __import__("json").loads(out.read_text())
+    plain = report["variants"]["plain"]
+    assert plain["overall"]["samples"] == 2 * len(report["objects"])  # no filter: every draw counts
+    assert 0.0 <= plain["overall"]["plausible_rate"] <= 1.0
+    for object_id, row in plain["objects"].items():
+        scores = plain["scores"][object_id]
+        assert row["penetration_depth_mm"] == pytest.approx(1000 * np.mean(scores["penetration_depth"]), rel=1e-6)
+    compare_dir = tmp_path / "report"
+    result = run_cli("compare", "--run", f"a={checkpoint}", f"b={checkpoint}", "--data", str(data), "--n", "2",
+                     "--variant", "plain", "--out", str(compare_dir), "--quiet")
+    assert result.returncode == 0, result.stderr
+    text = (compare_dir / "report.md").read_text()
+    assert "| a |" in text and "| b |" in text and "**" in text
+    assert (compare_dir / "metrics_plain.png").stat().st_size > 1000 and (compare_dir / "samples.rrd").exists()
+    rrd = tmp_path / "data.rrd"
+    result = run_cli("data", "view", str(data), "--split", "train", "--n", "3", "--rrd", str(rrd))
+    assert result.returncode == 0 and rrd.stat().st_size > 10_000, result.stderr
+    bad = run_cli("data", "view", str(data), "--object", "nope", "--rrd", str(rrd))
+    assert bad.returncode == 2 and "no object 'nope'" in bad.stderr

@@ -31,3 +31,14 @@ def load_body_model(spec: str | None = None) -> BodyModel:
 
         return load_open_body()
     return load_smplx_model(path, gender)
+
+
+def spec_of_model_name(name: str | None) -> str | None:
+    """A body model's `name` (as manifests and checkpoints record it) back to a spec: `open`
+    -> None (the default), `smplx-male` -> `smplx::male` (files from $CHAIRS_GEN_SMPLX_DIR)."""
+    if not name or name == "open":
+        return None
+    if name.startswith("smplx"):
+        gender = name.partition("-")[2]
+        return f"smplx::{gender}" if gender else "smplx"
+    return None

@@ -1,0 +1,213 @@
+"""`evaluate`: sample a diffusion checkpoint on the objects of a prepared split and measure it
+(`metrics.py`), per object and overall, in each variant (with and without physics guidance and
+the plausibility filter). `compare`: the same for several runs on the same objects, seeds and
+sample counts, written as a report (markdown table, PNG plots, one rerun recording)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from chairs_gen.data.prepared import PreparedDataset
+from chairs_gen.errors import ChairsGenError
+from chairs_gen.eval.metrics import summarise, weighted_mean
+
+VARIANTS = {
+    "plain": {"guidance": False, "filter": False},
+    "guided": {"guidance": True, "filter": False},
+    "filtered": {"guidance": False, "filter": True},
+    "guided+filtered": {"guidance": True, "filter": True},
+}
+# metric -> True when higher is better (for marking the best run)
+HIGHER_IS_BETTER = {"penetration_depth_mm": False, "body_penetration_mm": False, "contact_value_mm": False,
+                    "non_collision": True, "contact_score": True, "plausible_rate": True, "apd_m": True,
+                    "coverage_m": False, "precision_m": False, "prior_score": False}
+
+
+def _ground_truth(dataset: PreparedDataset, body) -> dict[str, dict]:
+    """Per object: its rows' bodies (joints) and states."""
+    by_object: dict[str, list[int]] = {}
+    for index, (object_id, _) in enumerate(dataset.rows):
+        by_object.setdefault(object_id, []).append(index)
+    params = dataset.body_params()
+    out = {}
+    for object_id, indices in by_object.items():
+        rows = torch.tensor(indices)
+        with torch.no_grad():
+            joints = body(params.map(lambda t: t[rows])).joints
+        data = dataset.shards[object_id]
+        states = torch.as_tensor(np.stack([data["joint_values"][dataset.rows[i][1]] for i in indices]))
+        out[object_id] = {"joints": joints, "states": states}
+    return out
+
+
+def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: str = "test", n: int = 32,
+             variants=tuple(VARIANTS), prior=None, states_per_object: int = 4, seed: int = 0,
+             objects: list[str] | None = None, progress=None, keep_samples: bool = False) -> dict:
+    from chairs_gen.body.load import load_body_model
+    from chairs_gen.sampling import SampleSettings, load_checkpoint_for_sampling, sample_interactions
+
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        raise ChairsGenError(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
+    from chairs_gen.body.load import spec_of_model_name
+
+    model, num_points, config = load_checkpoint_for_sampling(checkpoint)
+    body_spec = spec_of_model_name(config["model"]["data"].get("body"))
+    body = load_body_model(body_spec)
+    dataset = PreparedDataset(data, split, num_points=num_points)
+    if len(dataset) == 0:
+        raise ChairsGenError(f"{data}: the {split!r} split is empty")
+    truth = _ground_truth(dataset, body)
+    chosen = sorted(truth) if objects is None else [o for o in objects if o in truth]
+    result = {"checkpoint": str(checkpoint), "data": str(data), "split": split, "n": n, "seed": seed, "body": body_spec,
+              "objects": chosen, "variants": {}}
+    samples_kept = {}
+    for variant in variants:
+        rows, all_scores = {}, {}
+        for object_id in chosen:
+            obj = dataset.object(object_id)
+            gt = truth[object_id]
+            picks = np.random.default_rng([seed, len(object_id)]).permutation(len(gt["states"]))[:states_per_object]
+            counts = np.full(len(picks), n // len(picks))
+            counts[: n - counts.sum()] += 1
+            scores, joints, params = [], [], []
+            for pick, count in zip(picks, counts):
+                if count == 0:
+                    continue
+                settings = SampleSettings(n=int(count), seed=seed + int(pick), **VARIANTS[variant])
+                if progress:
+                    progress(f"{variant}: {object_id}")
+                samples = sample_interactions(model, body, obj, gt["states"][pick], settings, num_points=num_points,
+                                              prior=prior)
+                if samples.params.batch_size == 0:
+                    continue
+                with torch.no_grad():
+                    joints.append(body(samples.params).joints)
+                scores.append(samples.scores)
+                params.append((gt["states"][pick], samples.params))
+            if not scores:  # the filter dropped every candidate of this object
+                rows[object_id] = {"samples": 0}
+                all_scores[object_id] = {}
+                continue
+            merged = {k: np.concatenate([s[k] for s in scores]) for k in scores[0]}
+            rows[object_id] = summarise(merged, torch.cat(joints), gt["joints"])
+            all_scores[object_id] = {k: v.tolist() for k, v in merged.items()}
+            samples_kept[(variant, object_id)] = params
+        filled = [r for r in rows.values() if r["samples"]]
+        overall = weighted_mean(filled) if filled else {"samples": 0}
+        result["variants"][variant] = {"overall": overall, "objects": rows, "scores": all_scores}
+    if keep_samples:
+        result["_samples"] = samples_kept
+    return result
+
+
+def _table(runs: dict[str, dict], variant: str) -> str:
+    metrics = [m for m in HIGHER_IS_BETTER if any(m in r["variants"][variant]["overall"] for r in runs.values())]
+    lines = ["| run | " + " | ".join(metrics) + " |", "|---" * (len(metrics) + 1) + "|"]
+    best = {}
+    for m in metrics:
+        values = [r["variants"][variant]["overall"][m] for r in runs.values() if m in r["variants"][variant]["overall"]]
+        best[m] = max(values) if HIGHER_IS_BETTER[m] else min(values)
+    for name, r in runs.items():
+        overall = r["variants"][variant]["overall"]
+        cells = [("-" if m not in overall else f"**{overall[m]:.4g}**" if overall[m] == best[m] and len(runs) > 1
+                  else f"{overall[m]:.4g}") for m in metrics]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _plots(runs: dict[str, dict], variant: str, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    metrics = ["plausible_rate", "penetration_depth_mm", "contact_value_mm", "apd_m", "coverage_m", "precision_m"]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3 * len(metrics), 3))
+    for ax, m in zip(axes, metrics):
+        ax.bar(list(runs), [r["variants"][variant]["overall"].get(m, 0.0) for r in runs.values()],
+               color=["#4c8bf5", "#f5a04c", "#5cb85c", "#d9534f"][: len(runs)])
+        ax.set_title(m, fontsize=9)
+        ax.tick_params(axis="x", labelrotation=30, labelsize=8)
+    fig.tight_layout()
+    fig.savefig(out / f"metrics_{variant}.png", dpi=120)
+    plt.close(fig)
+    written.append(f"metrics_{variant}.png")
+    for key, label in (("penetration_depth", "penetration depth (m)"), ("contact_value", "contact value (m)")):
+        fig, ax = plt.subplots(figsize=(5, 3))
+        for name, r in runs.items():
+            values = np.concatenate([np.asarray(s[key]) for s in r["variants"][variant]["scores"].values() if s] or [[]])
+            ax.hist(values, bins=30, alpha=0.5, label=name)
+        ax.set_xlabel(label)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / f"{key}_{variant}.png", dpi=120)
+        plt.close(fig)
+        written.append(f"{key}_{variant}.png")
+    return written
+
+
+def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLike, *, split: str = "test", n: int = 16,
+            variants=("plain", "guided+filtered"), seed: int = 0, progress=None, objects_in_recording: int = 3) -> dict:
+    """Evaluate every run on the same objects, seeds and counts; write report.md, plots, samples.rrd."""
+    from chairs_gen.files import atomic_directory, write_text
+
+    out = Path(out)
+    results = {}
+    for name, checkpoint in runs.items():
+        results[name] = evaluate(checkpoint, data, split=split, n=n, variants=variants, seed=seed, progress=progress,
+                                 keep_samples=True)
+    with atomic_directory(out) as tmp:
+        lines = [f"# Comparison on {data} ({split} split, {n} samples per object, seed {seed})", ""]
+        for name, checkpoint in runs.items():
+            lines.append(f"- **{name}**: `{checkpoint}`")
+        for variant in variants:
+            lines += ["", f"## {variant}", "", _table(results, variant), ""]
+            lines += [f"![{p}]({p})" for p in _plots(results, variant, tmp)]
+        lines += ["", "Best values in bold. Metrics: see chairs_gen/eval/metrics.py. "
+                      "Recording: samples.rrd (rows: runs; columns: objects)."]
+        write_text(tmp / "report.md", "\n".join(lines) + "\n")
+        _comparison_recording(tmp / "samples.rrd", results, data, split, variants[-1], objects_in_recording)
+        public = {k: {kk: vv for kk, vv in v.items() if kk != "_samples"} for k, v in results.items()}
+        write_text(tmp / "results.json", json.dumps(public, indent=1) + "\n")
+    return results
+
+
+def _comparison_recording(path: Path, results: dict, data, split: str, variant: str, count: int) -> None:
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    from chairs_gen.body.load import load_body_model
+    from chairs_gen.viz.objects import log_object
+    from chairs_gen.viz.recording import recording
+    from chairs_gen.viz.samples import plausibility_colors
+
+    dataset = PreparedDataset(data, split, num_points=256)
+    body = load_body_model(next(iter(results.values())).get("body"))
+    faces = body.faces.cpu().numpy().astype(np.uint32)
+    with recording(path, rrb.Blueprint(rrb.Spatial3DView(origin="/", name="runs"), collapse_panels=True)) as rec:
+        for row, (name, result) in enumerate(results.items()):
+            objects = result["objects"][:count]
+            for col, object_id in enumerate(objects):
+                cell = f"runs/{name}/{object_id}"
+                rec.log(cell, rr.Transform3D(translation=[2.0 * col, 2.5 * row, 0.0]), static=True)
+                samples = result["_samples"].get((variant, object_id))
+                if not samples:
+                    continue
+                state, params = samples[0]
+                log_object(rec, dataset.object(object_id), state, entity=f"{cell}/object", points=False)
+                with torch.no_grad():
+                    vertices = body(params).vertices.numpy()
+                scores = {k: np.asarray(v)[: len(vertices)] for k, v in
+                          result["variants"][variant]["scores"].get(object_id, {}).items()}
+                colors = plausibility_colors(scores, len(vertices))
+                for i, v in enumerate(vertices[:4]):
+                    rec.log(f"{cell}/body_{i}", rr.Mesh3D(vertex_positions=v.astype(np.float32), triangle_indices=faces,
+                                                          albedo_factor=colors[i]), static=True)
+            rec.log(f"runs/{name}/label", rr.TextDocument(name), static=True)

@@ -1,0 +1,77 @@
+"""Metrics of sampled interactions, as defined for the CHAIRS / SceneDiffuser evaluations.
+
+Per sample (from `interaction.measures`): CHAIRS penetration depth (the object's surface inside
+the body, max depth, m), body-side penetration (body vertices inside the object, max, m), contact
+value (shortest body-object distance clipped to [0, 0.2] m), non-collision score (fraction of body
+vertices outside the object), contact score (any body vertex within 2 cm), interaction prior
+score (||mu||). Per set of samples of one object:
+
+- plausible rate: the fraction with both penetrations < 2 cm and contact value < 2 cm;
+- APD (diversity): the mean over all pairs of samples of the mean distance between corresponding
+  body joints (the 22 SMPL-X body joints, m), next to the same number for the object's test data;
+- coverage: for each ground-truth pose of the object, the MPJPE (mean per-joint position error
+  over the 22 body joints, canonical frame, m) to its closest sample, averaged over ground truth;
+- precision: for each sample, the MPJPE to its closest ground-truth pose, averaged over samples.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+BODY_JOINTS = 22
+PLAUSIBLE = 0.02  # m
+
+
+def pairwise_mpjpe(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(K, L) mean per-joint distance between joint sets a (K, 22, 3) and b (L, 22, 3)."""
+    return (a[:, None] - b[None]).norm(dim=-1).mean(-1)
+
+
+def apd(joints: torch.Tensor) -> float:
+    """Average pairwise distance of K joint sets (K, 22, 3); 0 for fewer than two."""
+    k = joints.shape[0]
+    if k < 2:
+        return 0.0
+    distances = pairwise_mpjpe(joints, joints)
+    return float(distances.sum() / (k * (k - 1)))
+
+
+def coverage(samples: torch.Tensor, ground_truth: torch.Tensor) -> float:
+    return float(pairwise_mpjpe(ground_truth, samples).min(1).values.mean())
+
+
+def precision(samples: torch.Tensor, ground_truth: torch.Tensor) -> float:
+    return float(pairwise_mpjpe(samples, ground_truth).min(1).values.mean())
+
+
+def plausible(scores: dict[str, np.ndarray]) -> np.ndarray:
+    return ((scores["penetration_depth"] < PLAUSIBLE) & (scores["body_penetration_max"] < PLAUSIBLE)
+            & (scores["contact_value"] < PLAUSIBLE))
+
+
+def summarise(scores: dict[str, np.ndarray], joints: torch.Tensor, ground_truth: torch.Tensor) -> dict[str, float]:
+    """The metrics of one set of samples (scores per sample, their joints) against ground truth."""
+    out = {
+        "samples": int(len(joints)),
+        "penetration_depth_mm": float(np.mean(scores["penetration_depth"]) * 1000),
+        "body_penetration_mm": float(np.mean(scores["body_penetration_max"]) * 1000),
+        "contact_value_mm": float(np.mean(scores["contact_value"]) * 1000),
+        "non_collision": float(np.mean(scores["non_collision"])),
+        "contact_score": float(np.mean(scores["contact"])),
+        "plausible_rate": float(np.mean(plausible(scores))),
+        "apd_m": apd(joints[:, :BODY_JOINTS]),
+        "data_apd_m": apd(ground_truth[:, :BODY_JOINTS]),
+        "coverage_m": coverage(joints[:, :BODY_JOINTS], ground_truth[:, :BODY_JOINTS]),
+        "precision_m": precision(joints[:, :BODY_JOINTS], ground_truth[:, :BODY_JOINTS]),
+    }
+    if "prior_score" in scores:
+        out["prior_score"] = float(np.mean(scores["prior_score"]))
+    return out
+
+
+def weighted_mean(rows: list[dict[str, float]]) -> dict[str, float]:
+    """Per-object rows averaged, weighted by their sample counts."""
+    total = sum(r["samples"] for r in rows)
+    keys = [k for k in rows[0] if k != "samples"]
+    return {"samples": total, **{k: sum(r[k] * r["samples"] for r in rows if k in r) / total for k in keys}}
