@@ -13,7 +13,7 @@ import sys
 import warnings
 
 from chairs_gen import __version__
-from chairs_gen.errors import ChairsGenError
+from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 
 
 def _load(args):
@@ -223,6 +223,17 @@ def cmd_sample(args) -> int:
             if kind != "prior":
                 raise ChairsGenError(f"{prior_dir}: a {kind} checkpoint; --prior needs an interaction prior")
     body = load_body_model(args.body or spec_of_model_name(config["model"]["data"].get("body")))
+    trained_with = config["model"]["data"].get("body")
+    if trained_with and body.name != trained_with:
+        warnings.warn(f"the model was trained with the {trained_with} body; its shape parameters (betas) are that "
+                      f"body's, so with {body.name} the shapes and pelvis offsets differ", ChairsGenWarning)
+    if prior is not None:
+        from chairs_gen.train.checkpoint import read_config
+
+        prior_body = load_body_model(read_config(args.prior or default_model_dir("prior"))["model"].get("body"))
+        if prior_body.name != body.name:
+            raise ChairsGenError(f"the prior was trained with the {prior_body.name} body but sampling uses "
+                                 f"{body.name}; give a matching --prior or --no-filter")
     settings = SampleSettings(n=args.n, interaction=args.interaction, sampler=args.sampler, steps=args.steps,
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
                               filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
@@ -236,7 +247,10 @@ def cmd_sample(args) -> int:
     report = samples.report
     dropped = ", ".join(f"{k} {v}" for k, v in report["dropped"].items()) or "none"
     print(f"drew {report['drawn']}, dropped {report['drawn'] - report['passed']} ({dropped}), kept {report['kept']}")
-    if report["kept"] < settings.n:
+    if report["fallback"]:
+        print(f"warning: no candidate passed the filter; kept the best {report['kept']} anyway (they are over "
+              f"the thresholds: see their scores)", file=_sys.stderr)
+    elif report["kept"] < settings.n:
         print(f"warning: only {report['kept']} of {settings.n} passed the filter; raise --oversample or the "
               f"thresholds", file=_sys.stderr)
     samples.save(args.out)
@@ -358,6 +372,18 @@ def cmd_data_view(args) -> int:
     write_samples_recording(args.rrd, dataset.object(object_id), states, body, params, None,
                             title=f"{object_id}: {len(rows)} ground-truth interactions ({', '.join(sorted(set(programs)))})")
     _announce_recording(args.rrd, False)
+    return 0
+
+
+def cmd_demo(args) -> int:
+    import sys as _sys
+    from pathlib import Path
+
+    from chairs_gen.demo import print_summary, run_demo
+
+    say = (lambda message: None) if args.quiet else (lambda message: print(f"sampling {message}", file=_sys.stderr))
+    rows = run_demo(args.rrd, n=args.n, seed=args.seed, progress=say)
+    print_summary(rows, Path(args.rrd))
     return 0
 
 
@@ -506,6 +532,15 @@ def build_parser() -> argparse.ArgumentParser:
     prepare.add_argument("--stride", type=_positive_int, default=5, help="COUCH: keep every STRIDE-th frame")
     _quiet_argument(prepare)
     prepare.set_defaults(func=cmd_data_prepare)
+    demo = commands.add_parser("demo", help="sample the shipped models on a few procedural chairs -> demo.rrd",
+                               description="Generate a few procedural objects (articulated ones at two states), "
+                                           "sample with the shipped models, filter, write a recording and print "
+                                           "a summary.")
+    demo.add_argument("--rrd", default="demo.rrd")
+    demo.add_argument("--n", type=_positive_int, default=4, help="samples per object and state")
+    demo.add_argument("--seed", type=int, default=0)
+    _quiet_argument(demo)
+    demo.set_defaults(func=cmd_demo)
     sample = commands.add_parser("sample", help="sample human poses for an object and its articulation state",
                                  description="Sample SMPL-X bodies interacting with an object: diffusion model "
                                              "(+ classifier-free and physics guidance), plausibility filter "
@@ -526,7 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--cfg-scale", type=float, default=1.0, help="classifier-free guidance scale (1: off)")
     sample.add_argument("--guidance", action=argparse.BooleanOptionalAction, default=True,
                         help="physics guidance (penetration + contact) while sampling")
-    sample.add_argument("--guidance-scale", type=float, default=1000.0)
+    sample.add_argument("--guidance-scale", type=float, default=100.0, help="physics guidance strength")
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=True,
                         help="draw more candidates, drop implausible ones, keep the best --n")
     sample.add_argument("--oversample", type=float, default=3.0, help="candidates drawn per kept sample (filter)")

@@ -38,7 +38,7 @@ class SampleSettings:
     eta: float = 0.0
     cfg_scale: float = 1.0  # classifier-free guidance; 1: plain conditional
     guidance: bool = True  # physics guidance (penetration + contact through the body and the SDF)
-    guidance_scale: float = 1000.0
+    guidance_scale: float = 100.0  # measured best of 10 / 100 / 1000 on the chairs-like test objects
     guidance_clip: float = 0.1
     filter: bool = True
     oversample: float = 3.0  # with the filter: candidates drawn per kept sample
@@ -172,8 +172,12 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     dropped = np.zeros(drawn, dtype=bool)
     for mask in reasons.values():
         dropped |= mask
-    order = [i for i in np.argsort(ranking_key(scores), kind="stable") if not dropped[i]][: settings.n]
-    report = {"drawn": drawn, "passed": int((~dropped).sum()), "kept": len(order),
+    ranked = np.argsort(ranking_key(scores), kind="stable")
+    order = [i for i in ranked if not dropped[i]][: settings.n]
+    fallback = not order  # nothing passed: keep the best anyway, and say so
+    if fallback:
+        order = list(ranked[: settings.n])
+    report = {"drawn": drawn, "passed": int((~dropped).sum()), "kept": len(order), "fallback": fallback,
               "dropped": {name: int(mask.sum()) for name, mask in reasons.items()}}
     keep = torch.as_tensor(order, dtype=torch.long)
     params = params.map(lambda t: t[keep])

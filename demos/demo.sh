@@ -1,10 +1,14 @@
 #!/usr/bin/env bash
-# End-to-end demo of what the project does today: generate a small procedural library of
-# articulated sittable objects, print what they are, and write rerun recordings of them
-# (one static, one sweeping the office chair's recline over a timeline), and build the open body.
+# End-to-end demo: sample the shipped models on procedural chairs (demo.rrd), then generate a
+# small procedural library of articulated sittable objects, print what they are, and write rerun
+# recordings of them (one static, one sweeping the office chair's recline over a timeline).
 set -euo pipefail
 out=${1:-demo_out}
 rm -rf "$out"
+mkdir -p "$out"
+# the shipped models on five procedural chairs (builds the open body first if needed)
+chairs-gen demo --rrd "$out/demo.rrd"
+echo
 chairs-gen objects generate --out "$out/objects" --n 10 --seed 0
 for dir in "$out"/objects/*/; do
   chairs-gen objects info "$dir" | head -1

@@ -39,13 +39,28 @@ def test_sample_filters_ranks_and_saves(trained, tmp_path):
     report = metadata["report"]
     assert report["drawn"] == 16 and report["kept"] == params.batch_size <= 4
     assert f"drew 16, dropped {16 - report['passed']}" in result.stdout
-    # everything kept is within the thresholds and sorted best first
-    assert (scores["penetration_depth"] <= 0.05).all() and (scores["body_penetration_max"] <= 0.05).all()
-    assert (scores["contact_value"] <= 0.05).all()
+    # everything kept is within the thresholds (unless nothing passed) and sorted best first
+    if not report["fallback"]:
+        assert (scores["penetration_depth"] <= 0.05).all() and (scores["body_penetration_max"] <= 0.05).all()
+        assert (scores["contact_value"] <= 0.05).all()
     key = ranking_key(scores)
     assert np.all(np.diff(key) >= 0)
     assert metadata["state"]["seat_lift"] == pytest.approx(0.05)
     assert metadata["settings"]["sampler"] == "ddim" and metadata["settings"]["seed"] == 3
+
+
+def test_impossible_thresholds_keep_the_best_and_say_so(trained, tmp_path):
+    data, checkpoint = trained
+    out = tmp_path / "s.npz"
+    result = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "2",
+                     "--max-penetration", "0", "--max-contact", "0", "--no-guidance", "--out", str(out), "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert "no candidate passed the filter; kept the best 2" in result.stderr
+    params, scores, metadata = load_samples(out)
+    assert params.batch_size == 2 and metadata["report"]["fallback"]
+    assert np.all(np.diff(ranking_key(scores)) >= 0)
+    bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "0")
+    assert bad.returncode == 2 and "must be positive" in bad.stderr
 
 
 def test_sample_without_filter_keeps_every_draw_and_is_deterministic(trained, tmp_path):

@@ -90,8 +90,25 @@ PROGRAM_OBJECTS = {
     "perch_front": ("dining_chair", 0), "hands_on_seat": ("stool", 5), "arms_on_armrests": ("armchair", 1),
     "feet_on_footrest": ("recliner", 0), "cross_legs": ("dining_chair", 0), "twist_talk_behind": ("office_chair", 2),
     "head_on_headrest": ("office_chair", 2), "sit_sideways": ("stool", 5), "stretch": ("dining_chair", 0),
-    "reach_floor": ("dining_chair", 0), "stand_beside": ("dining_chair", 0),
+    "reach_floor": ("dining_chair", 0), "stand_beside": ("dining_chair", 0), "lie_on_sofa": ("bench", 3),
 }
+
+
+def test_lying_needs_a_long_seat(synth):
+    from chairs_gen.interaction.synth.engine import seat_width
+
+    short, long = generate_object("bench", seed=0, index=2), generate_object("bench", seed=0, index=3)
+    assert seat_width(short) < 1.6 <= seat_width(long)
+    with pytest.raises(ChairsGenError, match="needs a seat at least 1.6 m wide"):
+        synth.generate(short, PROGRAMS["lie_on_sofa"], 2)
+    result = synth.generate(long, PROGRAMS["lie_on_sofa"], 8, seed=5)
+    assert result.valid.any()
+    # lying: the pelvis-to-neck line is within 30 degrees of horizontal, along the seat (canonical Y)
+
+    joints = synth.body(result.params.map(lambda t: t[result.valid])).joints
+    trunk = joints[:, 12] - joints[:, 0]
+    assert (trunk[:, 2].abs() < trunk.norm(dim=-1) * 0.5).all()
+    assert (trunk[:, 1].abs() > trunk[:, 0].abs()).all()
 
 
 def test_there_are_at_least_fourteen_programs():

@@ -25,6 +25,7 @@ from chairs_gen.data.prepared import object_entry, shard_entry, split_by_object,
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.files import save_npz
 from chairs_gen.interaction.synth import PROGRAMS, Synthesizer, applicable
+from chairs_gen.interaction.synth.engine import seat_width
 from chairs_gen.objects import load_object
 from chairs_gen.objects.procedural import FAMILIES, generate_object, generate_objects, write_object
 
@@ -65,7 +66,8 @@ def _generate_for_object(synth: Synthesizer, obj, per_object: int, seed: int) ->
     """`per_object` valid interactions shared by the object's applicable programs, solved in mixed
     batches (one optimisation serves many programs); what a hard program cannot deliver in
     `ROUNDS` tries goes to the programs that converge best."""
-    programs = [p for p in PROGRAMS.values() if applicable(p, set(obj.part_categories))]
+    width = seat_width(obj)
+    programs = [p for p in PROGRAMS.values() if applicable(p, set(obj.part_categories), width)]
     if per_object < len(programs):  # fewer interactions than programs: a seeded choice of programs
         chosen = np.random.default_rng(seed).choice(len(programs), per_object, replace=False)
         programs = [programs[i] for i in sorted(chosen)]

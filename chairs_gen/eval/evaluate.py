@@ -84,7 +84,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
                     progress(f"{variant}: {object_id}")
                 samples = sample_interactions(model, body, obj, gt["states"][pick], settings, num_points=num_points,
                                               prior=prior)
-                if samples.params.batch_size == 0:
+                if samples.report.get("fallback"):  # nothing passed: the filter kept none
                     continue
                 with torch.no_grad():
                     joints.append(body(samples.params).joints)

@@ -53,23 +53,23 @@ def score_table(scores: dict[str, np.ndarray]) -> str:
 def log_samples(rec: rr.RecordingStream, obj: ArticulatedObject, states: torch.Tensor, body: BodyModel,
                 params: BodyParams, scores: dict[str, np.ndarray] | None = None, *, overlay: bool = False,
                 spacing: float = 2.0, points: bool = False, trajectory: list[BodyParams] | None = None,
-                title: str = "samples") -> None:
+                title: str = "samples", root: str = "samples", origin=(0.0, 0.0, 0.0)) -> None:
     """Log `params` (K bodies) with `obj` at `states` ((J,) shared or (K, J) per sample)."""
     scores = scores or {}
     count = params.batch_size
     states = obj.as_states(states)
     if states.shape[0] == 1:
         states = states.expand(count, -1)
-    offsets = np.zeros((count, 3)) if overlay else grid_offsets(count, spacing)
+    offsets = (np.zeros((count, 3)) if overlay else grid_offsets(count, spacing)) + np.asarray(origin)
     colors = plausibility_colors(scores, count)
     with torch.no_grad():
         out = body(params)
     faces = body.faces.cpu().numpy().astype(np.uint32)
     shared_object = overlay  # overlaid: one object (at the first sample's state)
     if shared_object:
-        log_object(rec, obj, states[0], entity="samples/object", points=points)
+        log_object(rec, obj, states[0], entity=f"{root}/object", points=points)
     for i in range(count):
-        cell = f"samples/{i}"
+        cell = f"{root}/{i}"
         rec.log(cell, rr.Transform3D(translation=offsets[i].astype(np.float32)), static=True)
         if not shared_object:
             log_object(rec, obj, states[i], entity=f"{cell}/object", points=points)
@@ -81,23 +81,23 @@ def log_samples(rec: rr.RecordingStream, obj: ArticulatedObject, states: torch.T
     for i in range(count):  # scores over the sample timeline: plotted and sortable
         rec.set_time("sample", sequence=i)
         for name, values in scores.items():
-            rec.log(f"scores/{name}", rr.Scalars(float(values[i])))
+            rec.log(f"scores/{root}/{name}" if root != "samples" else f"scores/{name}", rr.Scalars(float(values[i])))
     rec.reset_time()
     if scores:
-        rec.log("score_table", rr.TextDocument(f"## {title}\n\n" + score_table(scores),
+        rec.log("score_table" if root == "samples" else f"score_table/{root}", rr.TextDocument(f"## {title}\n\n" + score_table(scores),
                                                media_type=rr.MediaType.MARKDOWN), static=True)
     for step, step_params in enumerate(trajectory or []):
         rec.set_time("denoising_step", sequence=step)
         with torch.no_grad():
             vertices = body(step_params).vertices.cpu().numpy()
         for i in range(count):
-            rec.log(f"samples/{i}/denoising", rr.Mesh3D(vertex_positions=vertices[i].astype(np.float32),
+            rec.log(f"{root}/{i}/denoising", rr.Mesh3D(vertex_positions=vertices[i].astype(np.float32),
                                                         triangle_indices=faces, albedo_factor=(150, 150, 230)))
     rec.reset_time()
 
 
-def samples_blueprint(with_scores: bool) -> rrb.Blueprint:
-    main = rrb.Spatial3DView(origin="/", name="samples", contents=["/samples/**"])
+def samples_blueprint(with_scores: bool, root: str = "samples") -> rrb.Blueprint:
+    main = rrb.Spatial3DView(origin="/", name="samples", contents=[f"/{root}/**"])
     if not with_scores:
         return rrb.Blueprint(main, collapse_panels=True)
     side = rrb.Vertical(rrb.TimeSeriesView(origin="/scores", name="scores by sample"),

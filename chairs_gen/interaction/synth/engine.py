@@ -125,6 +125,14 @@ def seat_footprint(obj: ArticulatedObject, states: torch.Tensor) -> torch.Tensor
     return torch.stack([torch.stack([v.amin(0), v.amax(0)]) for v in _posed_vertices(obj, states, "chair_seat")])
 
 
+def seat_width(obj: ArticulatedObject) -> float | None:
+    """Width of the seat across the sitting direction (canonical Y) at the default state."""
+    if "chair_seat" not in obj.part_categories:
+        return None
+    box = seat_footprint(obj, obj.default_state[None])[0]
+    return float(box[1, 1] - box[0, 1])
+
+
 def usable_seat(obj: ArticulatedObject, states: torch.Tensor, heights: torch.Tensor,
                 footprint: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """(B,) rear and front x of the sitting area: from the backrest's front face just above the
@@ -334,9 +342,13 @@ class Synthesizer:
         states sampled for each program; deterministic by seed."""
         programs = [program] * n if isinstance(program, Program) else list(program)
         unique = list({p.name: p for p in programs}.values())
+        width = seat_width(obj)
         for p in unique:
-            if not applicable(p, set(obj.part_categories)):
+            if not applicable(p, set(obj.part_categories), width):
                 missing = sorted(set(p.requires) - set(obj.part_categories)) or sorted(p.excludes)
+                if p.min_seat_width and (width or 0.0) < p.min_seat_width:
+                    raise ChairsGenError(f"{obj.name}: program {p.name!r} needs a seat at least {p.min_seat_width} m "
+                                         f"wide (this one: {width or 0:.2f} m)")
                 raise ChairsGenError(f"{obj.name}: program {p.name!r} needs parts {', '.join(missing)}"
                                      if set(p.requires) - set(obj.part_categories)
                                      else f"{obj.name}: program {p.name!r} excludes parts {', '.join(missing)}")

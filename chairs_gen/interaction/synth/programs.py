@@ -54,6 +54,7 @@ class Program:
     # accepted anatomical hip and knee flexion of the result (degrees, both legs); None: any
     hip_range: tuple[float, float] | None = None
     knee_range: tuple[float, float] | None = None
+    min_seat_width: float = 0.0  # m, across the seat (canonical Y): lying needs a long seat
 
 
 ARMS_DOWN = {**sym("shoulder", 0, -10, -70), **sym("elbow", 0, -25, 0)}
@@ -113,6 +114,11 @@ PROGRAMS = {
                  "spine1": (20, 0, 0), "spine2": (15, 0, 0), "spine3": (10, 0, 0)},
                 (Contact("gluteus", ("chair_seat",)), Contact("right_hand", (FLOOR,)), FEET_ON_FLOOR),
                 seat_depth=(0.2, 0.35), trunk_lean=(-45.0, -30.0), hip_flexion=(65.0, 80.0), jitter=4.0),
+        Program("lie_on_sofa", "lie in the chair: lie down along the seat of a sofa or bench",
+                {**sym("knee", 35), **sym("shoulder", 0, -10, -75), **sym("elbow", 0, -20, 0), "neck": (10, 0, 0)},
+                (Contact("gluteus", ("chair_seat",)), Contact("back", ("chair_seat",), 0.7)),
+                requires=("chair_seat",), seat_depth=(0.25, 0.4), trunk_lean=(80.0, 86.0), yaw=(86.0, 94.0),
+                hip_flexion=(95.0, 110.0), jitter=4.0, min_seat_width=1.6),
         Program("stand_beside", "walk around the chair; stand beside it holding its back",
                 {**sym("knee", 5), **sym("shoulder", 0, -10, -60), **sym("elbow", 0, -40, 0)},
                 (Contact("feet", (FLOOR,)), Contact("left_hand", ("chair_back",))),
@@ -122,5 +128,9 @@ PROGRAMS = {
 }
 
 
-def applicable(program: Program, categories: set[str]) -> bool:
+def applicable(program: Program, categories: set[str], seat_width: float | None = None) -> bool:
+    """The object has the parts the program needs, none it excludes, and a wide enough seat
+    (`seat_width`, m; unknown counts as too narrow for programs that need one)."""
+    if program.min_seat_width and (seat_width is None or seat_width < program.min_seat_width):
+        return False
     return set(program.requires) <= categories and not set(program.excludes) & categories

@@ -1,0 +1,74 @@
+"""`chairs-gen demo`: the shipped models on a few procedural objects, articulated ones at two
+states each, filtered, logged to one recording, summarised in a table. No data or model files
+are needed beyond the package (the open body is built on first use)."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from chairs_gen.errors import ChairsGenError
+
+# (family, index, [states]): rigid chairs once, articulated ones at two states
+DEMO_OBJECTS = (
+    ("dining_chair", 0, [{}]),
+    ("office_chair", 2, [{}, {"seat_lift": 0.05, "back_recline": 0.35}]),
+    ("recliner", 0, [{}, {"back_recline": 0.5}]),
+    ("sofa", 0, [{}]),
+    ("stool", 5, [{}]),
+)
+
+
+def run_demo(out: str | os.PathLike = "demo.rrd", n: int = 4, seed: int = 0, progress=None) -> list[dict]:
+    from chairs_gen.body import load_body_model
+    from chairs_gen.objects.procedural import generate_object
+    from chairs_gen.sampling import SampleSettings, default_model_dir, load_checkpoint_for_sampling, sample_interactions
+    from chairs_gen.train.checkpoint import load_model
+    from chairs_gen.viz.recording import recording
+    from chairs_gen.viz.samples import log_samples, samples_blueprint
+
+    diffusion_dir, prior_dir = default_model_dir("diffusion"), default_model_dir("prior")
+    if not (diffusion_dir / "config.json").exists():
+        raise ChairsGenError("no default model is installed with this package (chairs_gen/assets/models/diffusion); "
+                             "see training/README.md")
+    model, num_points, _ = load_checkpoint_for_sampling(diffusion_dir)
+    prior = load_model(prior_dir)[1] if (prior_dir / "config.json").exists() else None
+    body = load_body_model()
+    rows = []
+    started = time.perf_counter()
+    with recording(out, samples_blueprint(True, root="demo")) as rec:
+        row = 0
+        for family, index, states in DEMO_OBJECTS:
+            obj = generate_object(family, seed=0, index=index)
+            for values in states:
+                state = obj.state({k: v for k, v in values.items() if k in obj.joint_names})
+                if progress:
+                    progress(f"{obj.name} {values or 'default state'}")
+                settings = SampleSettings(n=n, seed=seed + row, oversample=2.0)
+                samples = sample_interactions(model, body, obj, state, settings, num_points=num_points, prior=prior)
+                log_samples(rec, obj, state, body, samples.params, samples.scores, root=f"demo/{row}",
+                            origin=(0.0, 3.0 * row, 0.0), title=f"{obj.name} {values or ''}")
+                scores = samples.scores
+                plausible = ((scores["penetration_depth"] < 0.02) & (scores["body_penetration_max"] < 0.02)
+                             & (scores["contact_value"] < 0.02))
+                rows.append({"object": obj.name, "state": ", ".join(f"{k}={v:g}" for k, v in values.items()) or "default",
+                             "drawn": samples.report["drawn"], "kept": samples.report["kept"],
+                             "plausible": f"{int(plausible.sum())}/{len(plausible)}",
+                             "penetration_mm": float(np.mean(scores["penetration_depth"]) * 1000),
+                             "contact_mm": float(np.mean(scores["contact_value"]) * 1000)})
+                row += 1
+    rows.append({"seconds": round(time.perf_counter() - started, 1)})
+    return rows
+
+
+def print_summary(rows: list[dict], out: Path) -> None:
+    seconds = rows[-1]["seconds"]
+    print(f"| {'object':<20} | {'state':<34} | drawn | kept | plausible | penetration mm | contact mm |")
+    print(f"|{'-' * 22}|{'-' * 36}|-------|------|-----------|----------------|------------|")
+    for r in rows[:-1]:
+        print(f"| {r['object']:<20} | {r['state']:<34} | {r['drawn']:>5} | {r['kept']:>4} | {r['plausible']:>9} | "
+              f"{r['penetration_mm']:>14.1f} | {r['contact_mm']:>10.1f} |")
+    print(f"wrote {out} in {seconds} s; open it with: rerun {out}")

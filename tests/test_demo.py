@@ -1,0 +1,31 @@
+"""`chairs-gen demo` with the shipped models: a summary row per object and state, a recording."""
+
+from __future__ import annotations
+
+from conftest import run_cli
+
+from chairs_gen.demo import DEMO_OBJECTS
+from chairs_gen.sampling import default_model_dir
+
+
+def test_the_shipped_models_are_installed_and_small():
+    total = 0
+    for kind in ("diffusion", "prior"):
+        folder = default_model_dir(kind)
+        assert (folder / "config.json").is_file() and (folder / "model.safetensors").is_file()
+        assert not (folder / "training_state.safetensors").exists()  # weights only
+        total += sum(f.stat().st_size for f in folder.iterdir())
+    assert total < 25 * 2 ** 20
+
+
+def test_demo_writes_a_recording_and_a_summary(tmp_path):
+    rrd = tmp_path / "demo.rrd"
+    result = run_cli("demo", "--rrd", str(rrd), "--n", "2", "--quiet")
+    assert result.returncode == 0, result.stderr
+    rows = [line for line in result.stdout.splitlines() if line.startswith("| ") and "object" not in line]
+    assert len(rows) == sum(len(states) for _, _, states in DEMO_OBJECTS)
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        drawn, kept = int(cells[2]), int(cells[3])
+        assert drawn == 4 and 1 <= kept <= 2
+    assert rrd.stat().st_size > 100_000 and f"rerun {rrd}" in result.stdout
