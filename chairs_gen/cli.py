@@ -1,4 +1,6 @@
-"""The `chairs-gen` command. Thin: parses arguments, calls library functions, prints results.
+"""chairs-gen: full-body SMPL-X poses interacting with articulated chairs, sofas and stools.
+
+The command is thin: it parses arguments, calls library functions and prints results.
 
 Bad input (`ChairsGenError`) ends with one line on stderr and exit code 2; warnings are one line
 each, prefixed `warning:`.
