@@ -128,9 +128,7 @@ def cmd_data_synth(args) -> int:
     with tqdm(total=total, desc=f"{args.recipe} objects", unit="obj", disable=args.quiet) as bar:
         manifest = synthesize_dataset(args.recipe, args.out, load_body_model(args.body), objects=args.objects,
                                       per_object=args.per_object, seed=args.seed, progress=lambda _: bar.update())
-    counts = manifest["counts"]
-    print(f"wrote {args.out}: {sum(counts.values())} interactions (train {counts['train']}, val {counts['val']}, "
-          f"test {counts['test']}) on {len(manifest['objects'])} objects")
+    _print_counts(args.out, manifest)
     return 0
 
 
@@ -149,10 +147,14 @@ def cmd_data_prepare(args) -> int:
     with tqdm(desc=f"{args.source} objects", unit="obj", disable=args.quiet) as bar:
         manifest = prepare_dataset(args.source, args.root, args.out, body, force=args.force,
                                    progress=lambda _: bar.update(), **options)
-    counts = manifest["counts"]
-    print(f"wrote {args.out}: {sum(counts.values())} interactions (train {counts['train']}, val {counts['val']}, "
-          f"test {counts['test']}) on {len(manifest['objects'])} objects")
+    _print_counts(args.out, manifest)
     return 0
+
+
+def _print_counts(out, manifest: dict) -> None:
+    counts = manifest["counts"]
+    print(f"wrote {out}: {sum(counts.values())} interactions (train {counts['train']}, val {counts['val']}, "
+          f"test {counts['test']}) on {len(manifest['objects'])} objects")
 
 
 def cmd_data_info(args) -> int:
@@ -216,14 +218,9 @@ def cmd_sample(args) -> int:
                              "(chairs-gen train diffusion ...) and pass --checkpoint RUN/checkpoint")
     model, num_points, config = load_checkpoint_for_sampling(checkpoint)
     prior = None
-    if args.filter:
-        from chairs_gen.train.checkpoint import load_model
-
-        prior_dir = args.prior or default_model_dir("prior")
-        if args.prior or (prior_dir / "config.json").exists():
-            kind, prior = load_model(prior_dir)
-            if kind != "prior":
-                raise ChairsGenError(f"{prior_dir}: a {kind} checkpoint; --prior needs an interaction prior")
+    if args.filter:  # the given prior, else the shipped one when it is installed
+        shipped = default_model_dir("prior")
+        prior = _prior_or_none(args.prior or (shipped if (shipped / "config.json").exists() else None))
     body = load_body_model(args.body or spec_of_model_name(config["model"]["data"].get("body")))
     trained_with = config["model"]["data"].get("body")
     if trained_with and body.name != trained_with:

@@ -60,6 +60,24 @@ def write_text(path: str | os.PathLike, text: str) -> None:
         tmp.write_text(text)
 
 
+def read_versioned_json(path: str | os.PathLike, version: int, missing: str, error=None) -> dict:
+    """A JSON file with a `format_version` entry: `missing` is the message when the file is absent;
+    malformed JSON and another version are errors too (of class `error`, a ChairsGenError)."""
+    from chairs_gen.errors import ChairsGenError
+
+    error = error or ChairsGenError
+    path = Path(path)
+    if not path.is_file():
+        raise error(missing)
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise error(f"{path}: malformed JSON ({exc})") from None
+    if data.get("format_version") != version:
+        raise error(f"{path}: format version {data.get('format_version')}, expected {version}")
+    return data
+
+
 def write_json(path: str | os.PathLike, data) -> None:
     write_text(path, json.dumps(data, indent=2) + "\n")
 

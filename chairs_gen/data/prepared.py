@@ -15,7 +15,6 @@ dict of tensors with the BodyParams fields), and provenance (`object_id`, `datas
 
 from __future__ import annotations
 
-import json
 import os
 from functools import lru_cache
 from pathlib import Path
@@ -27,7 +26,7 @@ from torch.utils.data import Dataset, default_collate
 from chairs_gen.body.params import BodyParams
 from chairs_gen.errors import ChairsGenError
 from chairs_gen import __version__
-from chairs_gen.files import load_npz, save_npz, write_json
+from chairs_gen.files import load_npz, read_versioned_json, save_npz, write_json
 from chairs_gen.objects import load_object
 
 FORMAT_VERSION = 1
@@ -73,16 +72,8 @@ def write_manifest(directory: str | os.PathLike, dataset: str, objects: list[dic
 
 
 def read_manifest(directory: str | os.PathLike) -> dict:
-    path = Path(directory) / "manifest.json"
-    if not path.is_file():
-        raise ChairsGenError(f"{directory}: not a prepared dataset (no manifest.json)")
-    try:
-        manifest = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ChairsGenError(f"{path}: malformed JSON ({exc})") from None
-    if manifest.get("format_version") != FORMAT_VERSION:
-        raise ChairsGenError(f"{path}: format version {manifest.get('format_version')}, expected {FORMAT_VERSION}")
-    return manifest
+    return read_versioned_json(Path(directory) / "manifest.json", FORMAT_VERSION,
+                               f"{directory}: not a prepared dataset (no manifest.json)")
 
 
 class PreparedDataset(Dataset):

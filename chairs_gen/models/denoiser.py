@@ -316,8 +316,34 @@ def _valid_mask(token_widths: tuple[int, ...]) -> Tensor:
 # PoseDenoiser (default)
 
 
+class TokenLayout:
+    """What a denoiser config knows of the tokenizer's layout: one type and one valid width per
+    token (`token_types`, `token_widths` fields of the config dataclass)."""
+
+    token_types: tuple[int, ...]
+    token_widths: tuple[int, ...]
+
+    @property
+    def num_tokens(self) -> int:
+        return len(self.token_types)
+
+    @property
+    def token_dim(self) -> int:
+        return max(self.token_widths)
+
+    @staticmethod
+    def layout_of(tokenizer: BodyTokenizer) -> dict:
+        """The layout fields for `tokenizer`."""
+        return {"token_types": tuple(tokenizer.token_types.tolist()),
+                "token_widths": tuple(int(w) for w in tokenizer.valid.sum(1))}
+
+    @classmethod
+    def for_tokenizer(cls, tokenizer: BodyTokenizer, **sizes):
+        return cls(**cls.layout_of(tokenizer), **sizes)
+
+
 @dataclass(frozen=True)
-class DenoiserConfig:
+class DenoiserConfig(TokenLayout):
     """PoseDenoiser sizes. The defaults (width 128, 4 blocks, 4 heads; 1.8 M parameters) train in
     minutes on two CPU cores. A GPU config: `DenoiserConfig(width=512, depth=8, heads=8)`
     (54 M parameters; add `dropout=0.1` for large data). Token layout fields come from the
@@ -347,18 +373,6 @@ class DenoiserConfig:
         if self.width % self.heads:
             raise ChairsGenError(f"DenoiserConfig: width {self.width} must divide by heads {self.heads}")
 
-    @property
-    def num_tokens(self) -> int:
-        return len(self.token_types)
-
-    @property
-    def token_dim(self) -> int:
-        return max(self.token_widths)
-
-    @classmethod
-    def for_tokenizer(cls, tokenizer: BodyTokenizer, **sizes) -> DenoiserConfig:
-        widths = tuple(int(w) for w in tokenizer.valid.sum(1))
-        return cls(token_types=tuple(tokenizer.token_types.tolist()), token_widths=widths, **sizes)
 
 
 def _modulate(x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
@@ -461,7 +475,7 @@ class PoseDenoiser(nn.Module):
 
 
 @dataclass(frozen=True)
-class SceneDiffuserConfig:
+class SceneDiffuserConfig(TokenLayout):
     """SceneDiffuser's UNetModel settings (`configs/model/unet.yaml`): d_model 512, time_embed_mult
     2, 4 blocks, 8 heads of 64, transformer depth 1, feed-forward mult 2 (GEGLU), transformer
     dropout 0.1, no resblock dropout, no position embedding (its input is one token; here it is
@@ -511,18 +525,6 @@ class SceneDiffuserConfig:
             raise ChairsGenError(f"SceneDiffuserConfig: d_model {self.d_model} and heads * head_dim {inner} "
                                  f"must divide by norm_groups {self.norm_groups} (GroupNorm)")
 
-    @property
-    def num_tokens(self) -> int:
-        return len(self.token_types)
-
-    @property
-    def token_dim(self) -> int:
-        return max(self.token_widths)
-
-    @classmethod
-    def for_tokenizer(cls, tokenizer: BodyTokenizer, **sizes) -> SceneDiffuserConfig:
-        widths = tuple(int(w) for w in tokenizer.valid.sum(1))
-        return cls(token_types=tuple(tokenizer.token_types.tolist()), token_widths=widths, **sizes)
 
 
 class ChannelGroupNorm(nn.GroupNorm):

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import copy
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -351,7 +352,7 @@ def _check_clip_range(clip_x0: tuple[float, float] | None) -> tuple[float, float
     return low, high
 
 
-class Sampler:
+class Sampler(ABC):
     """The loop shared by the samplers: start from noise, apply `_step` once per planned step.
 
     A sampler plans its steps (`_plan`, one entry per step, plain Python numbers so the loop does
@@ -360,16 +361,18 @@ class Sampler:
     schedule: NoiseSchedule
 
     @property
+    @abstractmethod
     def timesteps(self) -> Tensor:
         """The schedule steps visited, in sampling order (descending), as a long tensor."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _plan(self) -> list[Any]:
-        raise NotImplementedError
+        """One entry per sampling step (plain Python numbers)."""
 
+    @abstractmethod
     def _step(self, eps_model: EpsModel, x: Tensor, entry: Any, condition: Any,
               generator: torch.Generator | None, guidance: Guidance | None) -> Tensor:
-        raise NotImplementedError
+        """x after the step of `entry`."""
 
     def _predict(self, eps_model: EpsModel, x: Tensor, t: Tensor, condition: Any) -> Tensor:
         eps = eps_model(x, t, condition)

@@ -18,6 +18,7 @@ from torch import Tensor, nn
 
 from chairs_gen.body.params import BodyParams
 from chairs_gen.body.tokens import BodyTokenizer, TokenizerConfig
+from chairs_gen.configs import config_from_dict
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.models.denoiser import (NO_INTERACTION, Condition, DenoiserConfig, PoseDenoiser, SceneDiffuserConfig,
                                         SceneDiffuserDenoiser)
@@ -55,29 +56,18 @@ def make_schedule(config: PoseDiffusionConfig) -> NoiseSchedule:
     return linear_schedule(config.steps, config.beta_start, config.beta_end)
 
 
-def _config(cls, values: dict, where: str):
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise ChairsGenError(f"{where}: unknown key(s) {', '.join(unknown)}; valid: {', '.join(sorted(names))}")
-    return cls(**{k: tuple(tuple(x) if isinstance(x, list) else x for x in v) if isinstance(v, list) else v
-                  for k, v in values.items()})
-
-
 class PoseDiffusion(nn.Module):
     def __init__(self, config: PoseDiffusionConfig, tokenizer: BodyTokenizer, interactions: list[str]):
         super().__init__()
         if not interactions or interactions[0] != NONE_LABEL:
             raise ChairsGenError(f"the interaction vocabulary must start with {NONE_LABEL!r}")
         self.config, self.tokenizer, self.interactions = config, tokenizer, list(interactions)
-        self.encoder = PointNet2Encoder(_config(PointNet2Config, config.encoder, "[model.encoder]"))
+        self.encoder = PointNet2Encoder(config_from_dict(PointNet2Config, config.encoder, "[model.encoder]"))
         sizes = {"object_dim": self.encoder.config.token_dim, "num_interactions": len(interactions), **config.denoiser}
-        widths = tuple(int(w) for w in tokenizer.valid.sum(1))
-        layout = {"token_types": tuple(tokenizer.token_types.tolist()), "token_widths": widths}
-        if config.network == "pose_denoiser":
-            self.denoiser = PoseDenoiser(_config(DenoiserConfig, {**sizes, **layout}, "[model.denoiser]"))
-        else:
-            self.denoiser = SceneDiffuserDenoiser(_config(SceneDiffuserConfig, {**sizes, **layout}, "[model.denoiser]"))
+        network, network_config = ((PoseDenoiser, DenoiserConfig) if config.network == "pose_denoiser"
+                                   else (SceneDiffuserDenoiser, SceneDiffuserConfig))
+        self.denoiser = network(config_from_dict(network_config, {**sizes, **network_config.layout_of(tokenizer)},
+                                                 "[model.denoiser]"))
         self.schedule = make_schedule(config)
         self.register_buffer("token_valid", tokenizer.valid.clone(), persistent=False)
 
@@ -147,6 +137,6 @@ class PoseDiffusion(nn.Module):
 
 def build_pose_diffusion(model_table: dict, tokenizer_params: BodyParams, interactions: list[str]) -> PoseDiffusion:
     """A new model from the recipe's [model] table, its tokenizer fitted on the training bodies."""
-    config = _config(PoseDiffusionConfig, model_table, "[model]")
-    tokenizer = BodyTokenizer(_config(TokenizerConfig, config.tokenizer, "[model.tokenizer]")).fit(tokenizer_params)
+    config = config_from_dict(PoseDiffusionConfig, model_table, "[model]")
+    tokenizer = BodyTokenizer(config_from_dict(TokenizerConfig, config.tokenizer, "[model.tokenizer]")).fit(tokenizer_params)
     return PoseDiffusion(config, tokenizer, [NONE_LABEL] + [i for i in interactions if i != NONE_LABEL])

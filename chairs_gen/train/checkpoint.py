@@ -22,7 +22,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from chairs_gen.errors import ChairsGenError
-from chairs_gen.files import atomic_directory
+from chairs_gen.files import atomic_directory, read_versioned_json
 
 FORMAT_VERSION = 1
 CONFIG, WEIGHTS, STATE, STATE_JSON = "config.json", "model.safetensors", "training_state.safetensors", "training_state.json"
@@ -90,17 +90,8 @@ def _python_rng_state():
 
 
 def read_config(directory: str | os.PathLike) -> dict:
-    directory = Path(directory)
-    path = directory / CONFIG
-    if not path.is_file():
-        raise CheckpointError(f"{directory}: not a checkpoint (no {CONFIG})")
-    try:
-        config = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise CheckpointError(f"{path}: malformed JSON ({exc})") from None
-    if config.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path}: checkpoint format {config.get('format_version')}, expected {FORMAT_VERSION}")
-    return config
+    return read_versioned_json(Path(directory) / CONFIG, FORMAT_VERSION,
+                               f"{directory}: not a checkpoint (no {CONFIG})", CheckpointError)
 
 
 def read_weights(directory: str | os.PathLike) -> dict[str, torch.Tensor]:

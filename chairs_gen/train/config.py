@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from chairs_gen.configs import config_from_dict
 from chairs_gen.errors import ChairsGenError
 
 KINDS = ("diffusion", "prior")
@@ -65,31 +66,6 @@ class Recipe:
                 "model": self.model}
 
 
-def from_dict(cls, values: dict[str, Any] | None, where: str):
-    """`cls(**values)` with one-line errors for unknown keys and wrong types."""
-    values = dict(values or {})
-    names = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - set(names))
-    if unknown:
-        raise ChairsGenError(f"{where}: unknown key(s) {', '.join(unknown)}; valid: {', '.join(names)}")
-    for key, value in values.items():
-        default = getattr(cls(), key) if _has_defaults(cls) else None
-        if isinstance(default, tuple) and isinstance(value, list):
-            values[key] = tuple(value)
-        elif isinstance(default, bool) and not isinstance(value, bool):
-            raise ChairsGenError(f"{where}.{key}: expected true/false, got {value!r}")
-        elif isinstance(default, (int, float)) and not isinstance(default, bool):
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise ChairsGenError(f"{where}.{key}: expected a number, got {value!r}")
-            values[key] = type(default)(value) if isinstance(default, float) else value
-    return cls(**values)
-
-
-def _has_defaults(cls) -> bool:
-    return all(f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
-               for f in dataclasses.fields(cls))
-
-
 def load_recipe(path: str | os.PathLike, overrides: dict[str, Any] | None = None) -> Recipe:
     """Read a TOML recipe; `overrides` maps "table.key" to a value (from the command line)."""
     path = Path(path)
@@ -113,5 +89,5 @@ def recipe_from_dict(raw: dict, where: str = "recipe") -> Recipe:
     unknown = sorted(set(raw) - {"train", "data", "model"})
     if unknown:
         raise ChairsGenError(f"{where}: unknown table(s) {', '.join(unknown)}; valid: train, data, model")
-    return Recipe(kind, from_dict(TrainConfig, raw.get("train"), f"{where} [train]"),
-                  from_dict(DataConfig, raw.get("data"), f"{where} [data]"), dict(raw.get("model", {})), where)
+    return Recipe(kind, config_from_dict(TrainConfig, raw.get("train"), f"{where} [train]"),
+                  config_from_dict(DataConfig, raw.get("data"), f"{where} [data]"), dict(raw.get("model", {})), where)
