@@ -28,12 +28,14 @@ Changes from the paper's code (jnnan/chairs, `models_cvae.py`), and why:
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Sequence
 
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from chairs_gen.configs import config_from_dict
 
 
 @dataclass
@@ -81,11 +83,7 @@ class PriorConfig:
 
     @staticmethod
     def from_dict(data: dict) -> "PriorConfig":
-        known = {f.name for f in fields(PriorConfig)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown prior config keys: {', '.join(sorted(unknown))}")
-        return PriorConfig(**data)
+        return config_from_dict(PriorConfig, data, "[model] (prior)")
 
 
 def group_norm(channels: int) -> nn.GroupNorm:
