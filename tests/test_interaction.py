@@ -53,6 +53,22 @@ def test_voxels_agree_with_an_exact_inside_test(open_body, chair, resolution):
     assert abs(volume - body_mesh.volume) < 0.15 * body_mesh.volume
 
 
+def test_fill_enclosed_is_scipys_fill_holes():
+    from scipy import ndimage
+
+    from chairs_gen.body.voxels import fill_enclosed
+
+    shell = np.zeros((24, 24, 24), dtype=bool)
+    shell[4:20, 4:20, 4:20] = True
+    shell[6:18, 6:18, 6:18] = False  # a closed box: its inside is filled
+    leaky = shell.copy()
+    leaky[4:6, 10, 10] = False  # one hole through a wall: its inside stays empty
+    grids = [shell, leaky] + [np.random.default_rng(seed).random((20, 24, 28)) > 0.6 for seed in range(3)]
+    for grid in grids:
+        np.testing.assert_array_equal(fill_enclosed(grid), ndimage.binary_fill_holes(grid))
+    assert fill_enclosed(shell)[10, 10, 10] and not fill_enclosed(leaky)[10, 10, 10]
+
+
 def test_voxel_grid_follows_pelvis_and_heading(open_body, chair):
     params = sitting_params(open_body, chair)
     out = open_body(params)

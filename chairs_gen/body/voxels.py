@@ -4,7 +4,7 @@ pelvis, turned to the root's heading, at several resolutions (default 64, 32, 16
 Occupancy means "the voxel's centre is inside", computed by surface rasterisation + fill: voxels
 holding a surface sample (body vertices and face centres, or dense object surface points; spacing
 ~1 cm, well under a 64^3 voxel's 3.1 cm) form the boundary layer; enclosed voxels are filled
-(`scipy.ndimage.binary_fill_holes`) and are inside; a boundary voxel is inside when its centre is
+(background not connected to the grid's border) and are inside; a boundary voxel is inside when its centre is
 behind the oriented surface sample nearest to it. It agrees with an exact inside test of the voxel
 centres on > 99 % of voxels (tests).
 """
@@ -67,15 +67,31 @@ def surface_occupancy(points: torch.Tensor, normals: torch.Tensor, frame: torch.
     behind[flat[is_nearest]] = (offset[is_nearest] * local_normals[is_nearest]).sum(-1) < 0
     shape = (batch, resolution, resolution, resolution)
     surface, behind = surface.reshape(shape), behind.reshape(shape)
-    filled = torch.from_numpy(np.stack([ndimage.binary_fill_holes(g) for g in surface.cpu().numpy()])).to(points.device)
+    filled = torch.from_numpy(np.stack([fill_enclosed(g) for g in surface.cpu().numpy()])).to(points.device)
     return (filled & ~surface) | (surface & behind)
+
+
+def fill_enclosed(surface: np.ndarray) -> np.ndarray:
+    """`scipy.ndimage.binary_fill_holes` (6-connected background) in one labelling pass: the
+    background components that touch the grid's border are outside, everything else is filled.
+    2-3x faster than fill_holes' iterated dilation at 64^3."""
+    labels, count = ndimage.label(~surface)
+    border = np.concatenate([labels[[0, -1]].ravel(), labels[:, [0, -1]].ravel(), labels[:, :, [0, -1]].ravel()])
+    outside = np.zeros(count + 1, dtype=bool)
+    outside[border] = True
+    outside[0] = False  # label 0 is the surface itself
+    return ~outside[labels]
 
 
 def body_surface_samples(vertices: torch.Tensor, faces: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Vertices and face centres (B, V + F, 3) with their normals: dense enough for 64^3."""
     triangles = vertices[:, faces]  # (B, F, 3, 3)
     face_normals = torch.cross(triangles[:, :, 1] - triangles[:, :, 0], triangles[:, :, 2] - triangles[:, :, 0], dim=-1)
-    vertex_normals = torch.zeros_like(vertices).index_add_(1, faces.reshape(-1), face_normals.repeat_interleave(3, 1))
+    # summed over the flattened batch: index_add_ along dim 0 is ~4x faster than along dim 1
+    batch, count = vertices.shape[:2]
+    corner = (faces.reshape(1, -1) + count * torch.arange(batch, device=faces.device)[:, None]).reshape(-1)
+    vertex_normals = vertices.new_zeros(batch * count, 3).index_add_(
+        0, corner, face_normals.repeat_interleave(3, 1).reshape(-1, 3)).view(batch, count, 3)
     unit = lambda v: v / v.norm(dim=-1, keepdim=True).clamp(min=1e-12)
     return (torch.cat([vertices, triangles.mean(-2)], 1), torch.cat([unit(vertex_normals), unit(face_normals)], 1))
 

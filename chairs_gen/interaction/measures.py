@@ -1,8 +1,8 @@
 """Plausibility measures of bodies against an articulated object, batched.
 
 - `penetration_depth` (CHAIRS paper): the maximum depth of the object's surface inside the human
-  body: object surface points inside each body (exact test: point-cloud-utils' fast winding
-  numbers), depth = distance to the body surface (point-cloud-utils' closest points).
+  body: object surface points inside each body and their distance to its surface, from one
+  closest-point query per point on a refit Warp BVH (winding number along a ray; `body_surface.py`).
 - `body_penetration_max/mean`: depth of body vertices inside the object (object SDF); mean over the
   penetrating vertices (0 when none).
 - `penetration_volume`: voxels occupied by both body and object at 64^3 (m^3), optional.
@@ -16,9 +16,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import point_cloud_utils as pcu
 import torch
 
+from chairs_gen.interaction.body_surface import body_surfaces
 from chairs_gen.objects.articulated import ArticulatedObject
 
 CONTACT_THRESHOLD = 0.02
@@ -44,33 +44,23 @@ SEPARATED = 0.01  # body vertices all this far outside the object: the surfaces 
 
 
 def object_in_body_depth(object_points: torch.Tensor, body_vertices: torch.Tensor, faces: torch.Tensor,
-                         margin: float = 0.02, body_to_object: torch.Tensor | None = None) -> torch.Tensor:
+                         body_to_object: torch.Tensor | None = None) -> torch.Tensor:
     """(K,) CHAIRS penetration depth: max depth of object points (K, N, 3) inside each body.
 
-    Only points inside a body's bounding box (plus a margin) can be inside it, so only those are
-    tested (winding number > 1/2), and only the inside ones get a distance. With
+    Each point's depth inside its body comes from `BodySurfaces` (a refit BVH per body,
+    winding number along a ray); points outside a body's bounding box are skipped there. With
     `body_to_object` (K,), the smallest object SDF over each body's vertices, bodies whose every
     vertex is more than 1 cm outside the object are skipped: object and body surfaces cannot cross
     there (vertices are ~1 cm apart), so no object point is inside.
     """
-    faces_np = faces.cpu().numpy().astype(np.int64)
-    skip = [False] * body_vertices.shape[0] if body_to_object is None else (body_to_object > SEPARATED).tolist()
-    depths = []
-    for points, vertices, separated in zip(object_points.detach().cpu().double().numpy(),
-                                           body_vertices.detach().cpu().double().numpy(), skip):
-        if separated:
-            depths.append(0.0)
-            continue
-        low, high = vertices.min(0) - margin, vertices.max(0) + margin
-        candidates = points[((points >= low) & (points <= high)).all(1)]
-        inside = candidates[pcu.triangle_soup_fast_winding_number(vertices, faces_np, candidates) > 0.5] \
-            if len(candidates) else candidates
-        if len(inside) == 0:
-            depths.append(0.0)
-            continue
-        distance, _, _ = pcu.closest_points_on_mesh(inside, vertices, faces_np)
-        depths.append(float(np.max(distance)))
-    return torch.tensor(depths, dtype=body_vertices.dtype, device=body_vertices.device)
+    depth = torch.zeros(body_vertices.shape[0], dtype=body_vertices.dtype, device=body_vertices.device)
+    near = torch.ones_like(depth, dtype=torch.bool) if body_to_object is None else body_to_object <= SEPARATED
+    if not near.any():
+        return depth
+    points = object_points.expand(body_vertices.shape[0], -1, -1)[near]
+    inside = body_surfaces(faces, body_vertices.device).depth_inside(body_vertices[near], points)
+    depth[near] = inside.amax(1).to(depth.dtype)
+    return depth
 
 
 def score_interactions(body_vertices: torch.Tensor, faces: torch.Tensor, obj: ArticulatedObject, states,
