@@ -127,7 +127,8 @@ def cmd_data_synth(args) -> int:
     total = args.objects or recipe.objects
     with tqdm(total=total, desc=f"{args.recipe} objects", unit="obj", disable=args.quiet) as bar:
         manifest = synthesize_dataset(args.recipe, args.out, load_body_model(args.body), objects=args.objects,
-                                      per_object=args.per_object, seed=args.seed, progress=lambda _: bar.update())
+                                      per_object=args.per_object, seed=args.seed, workers=args.workers,
+                                      progress=lambda _: bar.update())
     _print_counts(args.out, manifest)
     return 0
 
@@ -504,6 +505,9 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--objects", type=_positive_int, help="number of objects (recipe default)")
     synth.add_argument("--per-object", type=_positive_int, help="interactions per object (recipe default)")
     synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
+                       help="processes generating objects in parallel (default: min(2, CPUs)); the result "
+                            "is deterministic by seed for a given number of workers")
     _body_argument(synth)
     _quiet_argument(synth)
     synth.set_defaults(func=cmd_data_synth)

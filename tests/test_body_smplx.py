@@ -40,6 +40,12 @@ def test_vertex_subset_equals_the_full_forward(fake_dir):
     p = random_params(2, seed=5)
     ids = torch.tensor([0, 17, 500, 10474])
     torch.testing.assert_close(model(p, vertex_ids=ids).vertices, model(p).vertices[:, ids], atol=1e-6, rtol=0)
+    # one subset per body (pose correctives included: the fake file has them)
+    assert model.posedirs is not None
+    per_body = torch.tensor([[0, 17, 500, 10474], [3, 3, 9000, 42]])
+    full = model(p).vertices
+    expected = torch.stack([full[0, per_body[0]], full[1, per_body[1]]])
+    torch.testing.assert_close(model(p, vertex_ids=per_body).vertices, expected, atol=1e-6, rtol=0)
 
 
 def test_gender_and_environment(fake_dir, monkeypatch):

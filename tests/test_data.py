@@ -60,6 +60,17 @@ def test_resume_keeps_completed_shards_and_is_deterministic(dataset, open_body, 
         np.testing.assert_array_equal(a["transl"], b["transl"])
 
 
+def test_parallel_workers_write_the_same_objects(dataset, open_body, tmp_path):
+    parallel = tmp_path / "parallel"
+    manifest = synthesize_dataset("chairs-like", parallel, open_body, objects=4, per_object=3, seed=1, workers=2)
+    serial = read_manifest(dataset)
+    assert manifest["objects"] == serial["objects"] and manifest["provenance"]["workers"] == 2
+    assert [s["count"] for s in manifest["shards"]] == [s["count"] for s in serial["shards"]]
+    for shard in manifest["shards"]:  # every shard is a complete, loadable one
+        with np.load(parallel / shard["file"], allow_pickle=False) as data:
+            assert len(data["transl"]) == shard["count"] == 3
+
+
 def test_cli_info_and_bad_input(dataset, tmp_path):
     info = json.loads(run_cli("data", "info", str(dataset), "--json").stdout)
     assert sum(info["counts"].values()) == 12 and sum(info["programs"].values()) == 12

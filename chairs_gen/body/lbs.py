@@ -3,7 +3,8 @@
 `smplx.lbs.lbs` is the reference; this composes the same steps (`blend_shapes`,
 `batch_rigid_transform`, weighted transforms) so that (a) the pose-corrective blend shapes are
 optional (the open body has none, and a zero (486, 3V) matmul would dominate the cost) and (b) only
-a subset of vertices can be skinned (iterative optimisation runs on contact vertex subsets).
+a subset of vertices can be skinned (iterative optimisation runs on contact vertex subsets): one
+subset for the whole batch, or one per body (each body's own penetrating vertices).
 Joints are linear in shape: J(beta) = J_template + J_shapedirs . beta, precomputed once.
 """
 
@@ -23,15 +24,30 @@ def pose_body(
     parents: torch.Tensor,  # (J,)
     lbs_weights: torch.Tensor,  # (V, J)
     posedirs: torch.Tensor | None = None,  # ((J-1)*9, 3V) or None
+    vertex_ids: torch.Tensor | None = None,  # (M,) for the whole batch, (B, M) per body, None: all
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Posed vertices (B, V, 3) and joints (B, J, 3), before the global translation."""
+    """Posed vertices (B, V or M, 3) and joints (B, J, 3), before the global translation."""
     batch = betas.shape[0]
-    v_shaped = v_template + blend_shapes(betas, shapedirs)
     joints_rest = joint_template + blend_shapes(betas, joint_shapedirs)
+    pose_offsets = None
     if posedirs is not None:
         eye = torch.eye(3, dtype=rotations.dtype, device=rotations.device)
         pose_feature = (rotations[:, 1:] - eye).reshape(batch, -1)
-        v_shaped = v_shaped + (pose_feature @ posedirs).reshape(batch, -1, 3)
+        if vertex_ids is not None and vertex_ids.dim() == 1:
+            posedirs = posedirs.reshape(posedirs.shape[0], -1, 3)[:, vertex_ids].reshape(posedirs.shape[0], -1)
+        pose_offsets = (pose_feature @ posedirs).reshape(batch, -1, 3)
+        if vertex_ids is not None and vertex_ids.dim() == 2:  # all offsets, then each body's subset
+            pose_offsets = pose_offsets.gather(1, vertex_ids[..., None].expand(-1, -1, 3))
+    if vertex_ids is None:
+        v_shaped = v_template + blend_shapes(betas, shapedirs)
+    elif vertex_ids.dim() == 1:
+        v_shaped = v_template[vertex_ids] + blend_shapes(betas, shapedirs[vertex_ids])
+        lbs_weights = lbs_weights[vertex_ids]
+    else:  # per body: (B, M, ...) arrays; the weights matmul below broadcasts over them too
+        v_shaped = v_template[vertex_ids] + torch.einsum("bl,bmkl->bmk", betas, shapedirs[vertex_ids])
+        lbs_weights = lbs_weights[vertex_ids]
+    if pose_offsets is not None:
+        v_shaped = v_shaped + pose_offsets
     joints, transforms = batch_rigid_transform(rotations, joints_rest, parents, dtype=rotations.dtype)
     per_vertex = (lbs_weights @ transforms.reshape(batch, -1, 16)).reshape(batch, -1, 4, 4)
     vertices = (per_vertex[..., :3, :3] @ v_shaped[..., None]).squeeze(-1) + per_vertex[..., :3, 3]

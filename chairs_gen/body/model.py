@@ -53,14 +53,10 @@ class BodyModel(torch.nn.Module):
                           params.right_hand_pose], 1)
 
     def forward(self, params: BodyParams, vertex_ids: torch.Tensor | None = None) -> BodyOutput:
-        """Posed vertices (all, or `vertex_ids` only) and the 55 joints."""
-        template, shapedirs, weights, posedirs = self.v_template, self.shapedirs, self.lbs_weights, self.posedirs
-        if vertex_ids is not None:
-            template, shapedirs, weights = template[vertex_ids], shapedirs[vertex_ids], weights[vertex_ids]
-            if posedirs is not None:
-                posedirs = posedirs.reshape(posedirs.shape[0], -1, 3)[:, vertex_ids].reshape(posedirs.shape[0], -1)
-        vertices, joints = pose_body(params.betas, self.full_rotations(params), template, shapedirs,
-                                     self.joint_template, self.joint_shapedirs, self.parents, weights, posedirs)
+        """Posed vertices (all, or `vertex_ids` only: (M,) shared or (B, M) per body) and the 55 joints."""
+        vertices, joints = pose_body(params.betas, self.full_rotations(params), self.v_template, self.shapedirs,
+                                     self.joint_template, self.joint_shapedirs, self.parents, self.lbs_weights,
+                                     self.posedirs, vertex_ids)
         offset = params.transl[:, None]
         return BodyOutput(vertices + offset, joints + offset)
 

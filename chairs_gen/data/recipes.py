@@ -11,14 +11,17 @@ stopped, and everything is deterministic by seed.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import platform
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import torch
 
 from chairs_gen.body.model import BodyModel
 from chairs_gen.data.prepared import object_entry, shard_entry, split_by_object, write_manifest
@@ -116,38 +119,81 @@ def _generate_for_object(synth: Synthesizer, obj, per_object: int, seed: int) ->
     return {k: np.concatenate(v) for k, v in kept.items()}
 
 
+def _write_shard(synth: Synthesizer, object_dir: Path, shard: Path, per_object: int, seed: int) -> None:
+    loaded = load_object(object_dir)  # generate on the object as users will load it
+    save_npz(shard, **_generate_for_object(synth, loaded, per_object, seed))
+
+
+_WORKER_SYNTH: Synthesizer | None = None
+
+
+def _start_worker(body: BodyModel, seed: int, threads: int) -> None:
+    global _WORKER_SYNTH
+    torch.set_num_threads(threads)
+    _WORKER_SYNTH = Synthesizer(body, seed=seed)
+
+
+def _worker_shard(object_dir: Path, shard: Path, per_object: int, seed: int) -> None:
+    _write_shard(_WORKER_SYNTH, object_dir, shard, per_object, seed)
+
+
 def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel, *, objects: int | None = None,
-                       per_object: int | None = None, seed: int = 0,
+                       per_object: int | None = None, seed: int = 0, workers: int = 1,
                        progress: Callable[[str], None] | None = None) -> dict:
-    """Write (or resume) a prepared synthetic dataset; returns its manifest."""
+    """Write (or resume) a prepared synthetic dataset; returns its manifest.
+
+    With `workers` > 1, objects are generated in that many processes with one torch thread each:
+    the engine's many small tensor ops use a second thread poorly (1.2x), a second process well
+    (~1.7x on 2 cores). Results are deterministic by seed for a given number of workers.
+    """
     if recipe_name not in RECIPES:
         raise ChairsGenError(f"unknown recipe {recipe_name!r}; recipes: {', '.join(RECIPES)}")
     recipe = RECIPES[recipe_name]
     count = recipe.objects if objects is None else objects
-    if count <= 0 or (per_object is not None and per_object <= 0):
-        raise ChairsGenError("--objects and --per-object must be positive")
+    if count <= 0 or (per_object is not None and per_object <= 0) or workers <= 0:
+        raise ChairsGenError("--objects, --per-object and --workers must be positive")
     if recipe.name == "couch-like" and count > len(COUCH_LIKE):
         raise ChairsGenError(f"couch-like has {len(COUCH_LIKE)} objects")
     per_object = recipe.per_object if per_object is None else per_object
     out = Path(out)
     start = time.perf_counter()
-    synth = Synthesizer(body, seed=seed)
-    entries, shards = [], []
-    for index, (obj, split) in enumerate(_objects(recipe, count, seed)):
+    pairs = _objects(recipe, count, seed)
+    todo = []  # (object name, object folder, shard, seed) of the shards still to write
+    for index, (obj, _) in enumerate(pairs):
         object_dir = out / "objects" / obj.name
         if not (object_dir / "object.urdf").exists():
             write_object(obj, out / "objects")
         shard = out / "shards" / f"{obj.name}.npz"
-        if not shard.exists():  # completed shards are kept: the run resumes after them
-            loaded = load_object(object_dir)  # generate on the object as users will load it
-            save_npz(shard, **_generate_for_object(synth, loaded, per_object, seed + index))
+        if shard.exists():  # completed shards are kept: the run resumes after them
+            if progress:
+                progress(obj.name)
+        else:
+            todo.append((obj.name, object_dir, shard, seed + index))
+    if workers == 1 or len(todo) <= 1:
+        synth = Synthesizer(body, seed=seed)
+        for name, object_dir, shard, object_seed in todo:
+            _write_shard(synth, object_dir, shard, per_object, object_seed)
+            if progress:
+                progress(name)
+    else:
+        threads = max(1, torch.get_num_threads() // workers)
+        context = multiprocessing.get_context("spawn")  # no fork of a process whose torch threads run
+        with ProcessPoolExecutor(min(workers, len(todo)), mp_context=context, initializer=_start_worker,
+                                 initargs=(body, seed, threads)) as pool:
+            futures = {pool.submit(_worker_shard, object_dir, shard, per_object, object_seed): name
+                       for name, object_dir, shard, object_seed in todo}
+            for future in as_completed(futures):
+                future.result()  # a worker's error stops the run; completed shards stay
+                if progress:
+                    progress(futures[future])
+    entries, shards = [], []
+    for obj, split in pairs:
+        shard = out / "shards" / f"{obj.name}.npz"
         with np.load(shard, allow_pickle=False) as data:
             programs, n = sorted(set(data["program"].tolist())), len(data["transl"])
         entries.append(object_entry(obj, split, programs))
         shards.append(shard_entry(obj.name, split, n))
-        if progress:
-            progress(obj.name)
     provenance = {"families": sorted(FAMILIES), "programs": sorted(PROGRAMS), "machine": platform.machine(),
-                  "seconds": round(time.perf_counter() - start, 1)}
+                  "workers": workers, "seconds": round(time.perf_counter() - start, 1)}
     return write_manifest(out, recipe.name, entries, shards, body=body.name, seed=seed, provenance=provenance,
                           per_object=per_object)

@@ -7,8 +7,8 @@
 3. The target skeleton is the posed skeleton moved by those displacements.
 4. Body parameters (translation, root and body rotations as residual 6D rotations) are optimised by
    gradient descent to reach the target skeleton while staying close to the input pose, with a
-   penetration term on the body's vertices (a fixed subset: the penetrating vertices plus an even
-   spread) so the result is free of penetration and not only near it, and a contact term that
+   penetration term on the body's vertices (a fixed subset per body: its vertices inside or near
+   the object plus an even spread) so the result is free of penetration and not only near it, and a contact term that
    keeps the body touching where it touched (the closest of the vertices that were inside or
    within 2 cm stays within `margin` of the surface).
 A body without penetration is returned unchanged.
@@ -37,6 +37,7 @@ class RemovalConfig:
     pose_weight: float = 0.02
     margin: float = 0.003  # aim this far outside the surface
     spread_vertices: int = 1500
+    near_vertices: int = 2048  # per body, at most: those within `contact_distance`, deepest first
 
 
 def _penetration(model: BodyModel, params: BodyParams, obj: ArticulatedObject, state):
@@ -67,12 +68,16 @@ def remove_penetration(params: BodyParams, model: BodyModel, obj: ArticulatedObj
     if not (depth > 0).any():
         return params
     target = target_skeleton(out.joints, depth, direction, model.lbs_weights)
-    # vertices watched during the optimisation: every penetrating one plus an even spread
-    spread = torch.linspace(0, model.num_vertices - 1, config.spread_vertices).long()
-    watched = torch.unique(torch.cat([spread, torch.nonzero((distance < config.contact_distance).any(0)).reshape(-1)]))
-    in_contact = distance[:, watched] < config.contact_distance  # (K, W): touching at the start
-
+    # vertices watched during the optimisation, per body: an even spread plus its own vertices
+    # nearest the object (the deepest first), so a batch of bodies penetrating in different places
+    # does not make every body watch every place
     batch = params.batch_size
+    spread = torch.linspace(0, model.num_vertices - 1, config.spread_vertices).long()
+    near = (distance < config.contact_distance).sum(1).max().clamp(max=config.near_vertices)
+    nearest = distance.topk(int(near), dim=1, largest=False).indices  # (K, M)
+    watched = torch.cat([spread.expand(batch, -1), nearest], 1)
+    in_contact = distance.gather(1, watched) < config.contact_distance  # (K, W): touching at the start
+
     d_transl = torch.zeros(batch, 3, requires_grad=True)
     # residual rotations in 6D (smooth at the identity, unlike axis-angle's gradient at zero)
     identity_6d = torch.tensor([1.0, 0.0, 0.0, 0.0, 1.0, 0.0])

@@ -297,7 +297,7 @@ class Synthesizer:
         deep = torch.nonzero(result.penetration > cfg.removal_threshold).reshape(-1)
         if cfg.remove_penetration and len(deep):  # only where it is needed: it costs as much as the solve
             fixed = remove_penetration(params.map(lambda t: t[deep]), self.body, obj, states[deep],
-                                       RemovalConfig(steps=40, learning_rate=0.006, spread_vertices=500))
+                                       RemovalConfig(steps=40, learning_rate=0.006, spread_vertices=300, near_vertices=512))
             # the removal turns joints a little: keep every joint inside its limits
             aa = clamp_to_limits(matrix_to_axis_angle(fixed.body_pose.double()).float())
             fixed = self._params(fixed.transl, fixed.global_orient, aa, fixed.betas)
