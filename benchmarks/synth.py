@@ -1,9 +1,12 @@
 """Synthetic interaction throughput: valid interactions per second, per program, on this machine.
 
-    python benchmarks/synth.py [--batch 64] [--mixed]
+    python benchmarks/synth.py [--batch 64] [--mixed [--workers 2]]
 
 `--mixed` instead times what the dataset recipes run: batches of 96 attempts mixing all of an
 object's applicable programs, on four objects (recliner, dining chair, office chair, sofa).
+With `--workers W`, W processes (one torch thread each, as `data synth --workers`) run that at the
+same time, each with its own seed, and the table adds up their valid interactions over the wall
+time of the slowest: the machine's throughput.
 
 Target (2-core CPU): >= 20 valid interactions per second.
 """
@@ -21,7 +24,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--mixed", action="store_true", help="mixed-program batches of 96, as the recipes run")
+    parser.add_argument("--workers", type=int, default=1, help="with --mixed: processes running at once")
     args = parser.parse_args()
+    if args.mixed and args.workers > 1:
+        return parallel_mixed(args.workers)
     torch.set_num_threads(min(2, os.cpu_count() or 1))
 
     from chairs_gen.body import load_body_model
@@ -53,28 +59,75 @@ def main() -> None:
 
 
 
-def mixed(synth) -> None:
+MIXED_OBJECTS = (("recliner", 3), ("dining_chair", 0), ("office_chair", 2), ("sofa", 0))
+
+
+def mixed_batches(synth, seed: int = 0):
+    """(object name, programs, valid, seconds) per object: one timed mixed batch of 96 each."""
     from chairs_gen.interaction.synth import PROGRAMS, applicable
     from chairs_gen.interaction.synth.engine import seat_width
     from chairs_gen.objects.procedural import generate_object
 
+    prepared = []
+    for family, index in MIXED_OBJECTS:
+        obj = generate_object(family, seed=0, index=index)
+        obj.sdf_grids
+        programs = [p for p in PROGRAMS.values() if applicable(p, set(obj.part_categories), seat_width(obj))]
+        synth.generate(obj, programs[:4], seed=seed + 1)  # warm-up
+        prepared.append((obj, programs))
+    yield None  # everything is built: timing starts at the next step
+    for obj, programs in prepared:
+        start = time.perf_counter()
+        result = synth.generate(obj, (programs * 96)[:96], seed=seed)
+        yield obj.name, len(programs), int(result.valid.sum()), time.perf_counter() - start
+
+
+def mixed(synth) -> None:
     print(f"mixed batches of 96; torch threads: {torch.get_num_threads()}")
     print(f"| {'object':<18} | {'programs':>8} | {'valid':>7} | {'seconds':>7} | {'valid / s':>9} |")
     print(f"|{'-' * 20}|{'-' * 10}|{'-' * 9}|{'-' * 9}|{'-' * 11}|")
     total_valid, total_time = 0, 0.0
-    for family, index in (("recliner", 3), ("dining_chair", 0), ("office_chair", 2), ("sofa", 0)):
-        obj = generate_object(family, seed=0, index=index)
-        obj.sdf_grids
-        programs = [p for p in PROGRAMS.values() if applicable(p, set(obj.part_categories), seat_width(obj))]
-        batch = (programs * 96)[:96]
-        synth.generate(obj, batch[:4], seed=1)  # warm-up
-        start = time.perf_counter()
-        result = synth.generate(obj, batch, seed=0)
-        seconds = time.perf_counter() - start
-        valid = int(result.valid.sum())
+    for row in mixed_batches(synth):
+        if row is None:
+            continue
+        name, programs, valid, seconds = row
         total_valid, total_time = total_valid + valid, total_time + seconds
-        print(f"| {obj.name:<18} | {len(programs):>8} | {valid:>3}/96  | {seconds:>7.1f} | {valid / seconds:>9.1f} |")
+        print(f"| {name:<18} | {programs:>8} | {valid:>3}/96  | {seconds:>7.1f} | {valid / seconds:>9.1f} |")
     print(f"| {'all':<18} | {'':>8} | {total_valid:>7} | {total_time:>7.1f} | {total_valid / total_time:>9.1f} |")
+
+
+def _mixed_worker(seed: int, ready, results) -> None:
+    torch.set_num_threads(1)
+    from chairs_gen.body import load_body_model
+    from chairs_gen.interaction.synth import Synthesizer
+
+    rows = mixed_batches(Synthesizer(load_body_model()), seed)
+    next(rows)
+    ready.wait()  # all workers start timing together
+    start = time.perf_counter()
+    valid = sum(row[2] for row in rows)
+    results.put((seed, valid, time.perf_counter() - start))
+
+
+def parallel_mixed(workers: int) -> None:
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    ready, results = context.Barrier(workers), context.Queue()
+    processes = [context.Process(target=_mixed_worker, args=(seed, ready, results)) for seed in range(workers)]
+    for process in processes:
+        process.start()
+    rows = sorted(results.get() for _ in processes)
+    for process in processes:
+        process.join()
+    wall = max(seconds for _, _, seconds in rows)
+    total = sum(valid for _, valid, _ in rows)
+    print(f"mixed batches of 96 on {len(MIXED_OBJECTS)} objects, {workers} processes x 1 torch thread")
+    print(f"| {'worker (seed)':<14} | {'valid':>7} | {'seconds':>7} |")
+    print(f"|{'-' * 16}|{'-' * 9}|{'-' * 9}|")
+    for seed, valid, seconds in rows:
+        print(f"| {seed:<14} | {valid:>3}/{96 * len(MIXED_OBJECTS):<3} | {seconds:>7.1f} |")
+    print(f"| {'all':<14} | {total:>7} | {wall:>7.1f} |  {total / wall:.1f} valid/s")
 
 
 if __name__ == "__main__":
