@@ -18,6 +18,7 @@ import os
 
 import torch
 
+
 @functools.cache
 def _warp():
     """(warp module, kernel), imported on first use: `import warp` costs ~0.6 s."""
