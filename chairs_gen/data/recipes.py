@@ -143,8 +143,9 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
     """Write (or resume) a prepared synthetic dataset; returns its manifest.
 
     With `workers` > 1, objects are generated in that many processes with one torch thread each:
-    the engine's many small tensor ops use a second thread poorly (1.2x), a second process well
-    (~1.7x on 2 cores). Results are deterministic by seed for a given number of workers.
+    the engine's many small tensor ops use a second thread poorly (1.2x on the 2-core development
+    VM), a second process better (1.3x there; more where cores do not share as much). Results are
+    deterministic by seed for a given number of workers.
     """
     if recipe_name not in RECIPES:
         raise ChairsGenError(f"unknown recipe {recipe_name!r}; recipes: {', '.join(RECIPES)}")
