@@ -15,7 +15,7 @@ import sys
 import warnings
 
 from chairs_gen import __version__
-from chairs_gen.errors import ChairsGenError, ChairsGenWarning
+from chairs_gen.errors import ChairsGenError
 
 
 def _load(args):
@@ -205,54 +205,31 @@ def _load_sample_object(args):
 
 
 def cmd_sample(args) -> int:
-    import sys as _sys
-
-    from chairs_gen.body import load_body_model
-    from chairs_gen.body.load import spec_of_model_name
-    from chairs_gen.sampling import (SampleSettings, default_model_dir, load_checkpoint_for_sampling,
-                                     sample_interactions, settings_metadata)
+    from chairs_gen.sampling import SampleSettings, load_sampling_models, sample_interactions, settings_metadata
 
     obj, state = _load_sample_object(args)
-    checkpoint = args.checkpoint or default_model_dir("diffusion")
-    if not args.checkpoint and not (checkpoint / "config.json").exists():
-        raise ChairsGenError("no default model is installed with this package; train one "
-                             "(chairs-gen train diffusion ...) and pass --checkpoint RUN/checkpoint")
-    model, num_points, config = load_checkpoint_for_sampling(checkpoint)
-    prior = None
-    if args.filter:  # the given prior, else the shipped one when it is installed
-        shipped = default_model_dir("prior")
-        prior = _prior_or_none(args.prior or (shipped if (shipped / "config.json").exists() else None))
-    body = load_body_model(args.body or spec_of_model_name(config["model"]["data"].get("body")))
-    trained_with = config["model"]["data"].get("body")
-    if trained_with and body.name != trained_with:
-        warnings.warn(f"the model was trained with the {trained_with} body; its shape parameters (betas) are that "
-                      f"body's, so with {body.name} the shapes and pelvis offsets differ", ChairsGenWarning)
-    if prior is not None:
-        from chairs_gen.train.checkpoint import read_config
-
-        prior_body = load_body_model(read_config(args.prior or default_model_dir("prior"))["model"].get("body"))
-        if prior_body.name != body.name:
-            raise ChairsGenError(f"the prior was trained with the {prior_body.name} body but sampling uses "
-                                 f"{body.name}; give a matching --prior or --no-filter")
+    models = load_sampling_models(args.checkpoint, args.prior, args.body, use_prior=args.filter)
+    model, num_points, body, prior = models.model, models.num_points, models.body, models.prior
     settings = SampleSettings(n=args.n, interaction=args.interaction, sampler=args.sampler, steps=args.steps,
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
                               filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
-                              max_contact=args.max_contact, max_prior_score=args.max_prior_score, refine=args.refine,
+                              max_body_penetration=args.max_penetration, max_contact=args.max_contact,
+                              max_prior_score=args.max_prior_score, refine=args.refine,
                               seed=args.seed, trajectory=args.trajectory)
-    say = (lambda message: None) if args.quiet else (lambda message: print(message, file=_sys.stderr))
+    say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
     samples = sample_interactions(model, body, obj, state, settings, num_points=num_points, prior=prior, progress=say)
     samples.metadata = {"object": obj.name, "object_source": obj.source, "state": obj.state_dict(state),
-                        "checkpoint": str(checkpoint), "prior": str(args.prior or "") or None, "body": body.name,
-                        "settings": settings_metadata(settings)}
+                        "checkpoint": str(models.checkpoint), "prior": str(models.prior_dir) if prior else None,
+                        "body": body.name, "settings": settings_metadata(settings)}
     report = samples.report
     dropped = ", ".join(f"{k} {v}" for k, v in report["dropped"].items()) or "none"
     print(f"drew {report['drawn']}, dropped {report['drawn'] - report['passed']} ({dropped}), kept {report['kept']}")
     if report["fallback"]:
         print(f"warning: no candidate passed the filter; kept the best {report['kept']} anyway (they are over "
-              f"the thresholds: see their scores)", file=_sys.stderr)
+              f"the thresholds: see their scores)", file=sys.stderr)
     elif report["kept"] < settings.n:
         print(f"warning: only {report['kept']} of {settings.n} passed the filter; raise --oversample or the "
-              f"thresholds", file=_sys.stderr)
+              f"thresholds", file=sys.stderr)
     samples.save(args.out)
     print(f"wrote {args.out}")
     if args.rrd:
@@ -296,17 +273,6 @@ def cmd_view(args) -> int:
     return 0
 
 
-def _prior_or_none(path):
-    if not path:
-        return None
-    from chairs_gen.train.checkpoint import load_model
-
-    kind, prior = load_model(path)
-    if kind != "prior":
-        raise ChairsGenError(f"{path}: a {kind} checkpoint; --prior needs an interaction prior")
-    return prior
-
-
 def cmd_evaluate(args) -> int:
     from tqdm import tqdm
 
@@ -315,7 +281,7 @@ def cmd_evaluate(args) -> int:
 
     bar = tqdm(desc="evaluate", unit="set", disable=args.quiet)
     result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
-                      prior=_prior_or_none(args.prior), seed=args.seed, progress=lambda _: bar.update())
+                      prior=args.prior, seed=args.seed, progress=lambda _: bar.update())
     bar.close()
     for variant, values in result["variants"].items():
         overall = values["overall"]
@@ -376,14 +342,13 @@ def cmd_data_view(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    import sys as _sys
     from pathlib import Path
 
     from chairs_gen.demo import print_summary, run_demo
 
-    say = (lambda message: None) if args.quiet else (lambda message: print(f"sampling {message}", file=_sys.stderr))
-    rows = run_demo(args.rrd, n=args.n, seed=args.seed, progress=say)
-    print_summary(rows, Path(args.rrd))
+    say = (lambda message: None) if args.quiet else (lambda message: print(f"sampling {message}", file=sys.stderr))
+    rows, seconds = run_demo(args.rrd, n=args.n, seed=args.seed, progress=say)
+    print_summary(rows, seconds, Path(args.rrd))
     return 0
 
 
@@ -440,6 +405,7 @@ def _quiet_argument(parser: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from chairs_gen.objects.procedural import FAMILIES
+    from chairs_gen.sampling import SAMPLERS, SampleSettings
 
     parser = argparse.ArgumentParser(prog="chairs-gen", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"chairs-gen {__version__}")
@@ -506,8 +472,9 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--per-object", type=_positive_int, help="interactions per object (recipe default)")
     synth.add_argument("--seed", type=int, default=0)
     synth.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
-                       help="processes generating objects in parallel (default: min(2, CPUs)); the result "
-                            "is deterministic by seed for a given number of workers")
+                       help="processes generating object shards in parallel, sharing the torch threads "
+                            "(default: min(2, CPUs)); the result is deterministic by seed for a given number "
+                            "of workers and threads")
     _body_argument(synth)
     _quiet_argument(synth)
     synth.set_defaults(func=cmd_data_synth)
@@ -548,6 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
                                  description="Sample SMPL-X bodies interacting with an object: diffusion model "
                                              "(+ classifier-free and physics guidance), plausibility filter "
                                              "(penetration, contact, interaction prior), optional refinement.")
+    defaults = SampleSettings()  # one source of the sampling defaults
     sample.add_argument("--object", required=True, help="URDF, object folder, mesh (OBJ/PLY/STL/GLB) or "
                                                         "DATASET_DIR:OBJECT_ID of a prepared dataset")
     sample.add_argument("--state", nargs="*", metavar="NAME=VALUE", default=[], help="articulation state (rad or m)")
@@ -555,25 +523,29 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--front-axis", default="x", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: front axis")
     sample.add_argument("--scale", type=float, default=1.0, help="meshes: multiply coordinates by this")
     sample.add_argument("--interaction", help="ask for one interaction (a pose program the model knows); default: open")
-    sample.add_argument("--n", type=_positive_int, default=16, help="samples to keep")
+    sample.add_argument("--n", type=_positive_int, default=defaults.n, help="samples to keep")
     sample.add_argument("--checkpoint", help="diffusion checkpoint folder (default: the shipped model)")
     sample.add_argument("--prior", help="interaction prior checkpoint (default: the shipped prior, if any)")
     _body_argument(sample)
-    sample.add_argument("--sampler", choices=["ddim", "ddpm"], default="ddim")
-    sample.add_argument("--steps", type=_positive_int, default=20, help="DDIM steps")
-    sample.add_argument("--cfg-scale", type=float, default=1.0, help="classifier-free guidance scale (1: off)")
-    sample.add_argument("--guidance", action=argparse.BooleanOptionalAction, default=True,
+    sample.add_argument("--sampler", choices=list(SAMPLERS), default=defaults.sampler)
+    sample.add_argument("--steps", type=_positive_int, default=defaults.steps, help="DDIM steps")
+    sample.add_argument("--cfg-scale", type=float, default=defaults.cfg_scale,
+                        help="classifier-free guidance scale (1: off)")
+    sample.add_argument("--guidance", action=argparse.BooleanOptionalAction, default=defaults.guidance,
                         help="physics guidance (penetration + contact) while sampling")
-    sample.add_argument("--guidance-scale", type=float, default=100.0, help="physics guidance strength")
-    sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=True,
+    sample.add_argument("--guidance-scale", type=float, default=defaults.guidance_scale, help="physics guidance strength")
+    sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
                         help="draw more candidates, drop implausible ones, keep the best --n")
-    sample.add_argument("--oversample", type=float, default=3.0, help="candidates drawn per kept sample (filter)")
-    sample.add_argument("--max-penetration", type=float, default=0.02, help="m, filter threshold (both ways)")
-    sample.add_argument("--max-contact", type=float, default=0.02, help="m, filter threshold on the contact value")
+    sample.add_argument("--oversample", type=float, default=defaults.oversample,
+                        help="candidates drawn per kept sample (filter)")
+    sample.add_argument("--max-penetration", type=float, default=defaults.max_penetration,
+                        help="m, filter threshold on penetration (both ways: object in body, body in object)")
+    sample.add_argument("--max-contact", type=float, default=defaults.max_contact,
+                        help="m, filter threshold on the contact value")
     sample.add_argument("--max-prior-score", type=float, help="filter threshold on the prior score (default: rank only)")
     sample.add_argument("--refine", action="store_true", help="run penetration removal on the kept samples")
     sample.add_argument("--trajectory", action="store_true", help="log the denoising steps too (--rrd)")
-    sample.add_argument("--seed", type=int, default=0)
+    sample.add_argument("--seed", type=int, default=defaults.seed)
     sample.add_argument("--out", default="samples.npz", help="output .npz (SMPL-X keys + scores + metadata)")
     sample.add_argument("--rrd", help="also write a rerun recording")
     sample.add_argument("--overlay", action="store_true", help="overlay the bodies on one object (default: a grid)")

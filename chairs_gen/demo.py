@@ -10,8 +10,6 @@ from pathlib import Path
 
 import numpy as np
 
-from chairs_gen.errors import ChairsGenError
-
 # (family, index, [states]): rigid chairs once, articulated ones at two states
 DEMO_OBJECTS = (
     ("dining_chair", 0, [{}]),
@@ -22,21 +20,18 @@ DEMO_OBJECTS = (
 )
 
 
-def run_demo(out: str | os.PathLike = "demo.rrd", n: int = 4, seed: int = 0, progress=None) -> list[dict]:
-    from chairs_gen.body import load_body_model
+def run_demo(out: str | os.PathLike = "demo.rrd", n: int = 4, seed: int = 0,
+             progress=None) -> tuple[list[dict], float]:
+    """(one summary row per object and state, seconds): the shipped models, filtered."""
+    import rerun as rr
+
     from chairs_gen.objects.procedural import generate_object
-    from chairs_gen.sampling import SampleSettings, default_model_dir, load_checkpoint_for_sampling, sample_interactions
-    from chairs_gen.train.checkpoint import load_model
+    from chairs_gen.sampling import SampleSettings, drop_reasons, load_sampling_models, sample_interactions
     from chairs_gen.viz.recording import recording
     from chairs_gen.viz.samples import log_samples, samples_blueprint
 
-    diffusion_dir, prior_dir = default_model_dir("diffusion"), default_model_dir("prior")
-    if not (diffusion_dir / "config.json").exists():
-        raise ChairsGenError("no default model is installed with this package (chairs_gen/assets/models/diffusion); "
-                             "see training/README.md")
-    model, num_points, _ = load_checkpoint_for_sampling(diffusion_dir)
-    prior = load_model(prior_dir)[1] if (prior_dir / "config.json").exists() else None
-    body = load_body_model()
+    models = load_sampling_models()
+    body = models.body
     rows = []
     started = time.perf_counter()
     with recording(out, samples_blueprint(True, root="demo")) as rec:
@@ -48,27 +43,35 @@ def run_demo(out: str | os.PathLike = "demo.rrd", n: int = 4, seed: int = 0, pro
                 if progress:
                     progress(f"{obj.name} {values or 'default state'}")
                 settings = SampleSettings(n=n, seed=seed + row, oversample=2.0)
-                samples = sample_interactions(model, body, obj, state, settings, num_points=num_points, prior=prior)
+                samples = sample_interactions(models.model, body, obj, state, settings, num_points=models.num_points,
+                                              prior=models.prior)
                 log_samples(rec, obj, state, body, samples.params, samples.scores, root=f"demo/{row}",
-                            origin=(0.0, 3.0 * row, 0.0), title=f"{obj.name} {values or ''}")
+                            origin=(0.0, 3.0 * row, 0.0), title=f"{obj.name} {values or ''}", table=False)
                 scores = samples.scores
-                plausible = ((scores["penetration_depth"] < 0.02) & (scores["body_penetration_max"] < 0.02)
-                             & (scores["contact_value"] < 0.02))
+                # the filter's own thresholds, counted again on what was kept (it may keep the best
+                # failures when nothing passes)
+                plausible = ~np.any(list(drop_reasons(scores, settings).values()), axis=0)
                 rows.append({"object": obj.name, "state": ", ".join(f"{k}={v:g}" for k, v in values.items()) or "default",
                              "drawn": samples.report["drawn"], "kept": samples.report["kept"],
                              "plausible": f"{int(plausible.sum())}/{len(plausible)}",
                              "penetration_mm": float(np.mean(scores["penetration_depth"]) * 1000),
                              "contact_mm": float(np.mean(scores["contact_value"]) * 1000)})
                 row += 1
-    rows.append({"seconds": round(time.perf_counter() - started, 1)})
-    return rows
+        # the blueprint's text view shows one document: the summary, a row per object and state
+        rec.log("score_table", rr.TextDocument("## demo\n\n" + summary_table(rows), media_type=rr.MediaType.MARKDOWN),
+                static=True)
+    return rows, round(time.perf_counter() - started, 1)
 
 
-def print_summary(rows: list[dict], out: Path) -> None:
-    seconds = rows[-1]["seconds"]
-    print(f"| {'object':<20} | {'state':<34} | drawn | kept | plausible | penetration mm | contact mm |")
-    print(f"|{'-' * 22}|{'-' * 36}|-------|------|-----------|----------------|------------|")
-    for r in rows[:-1]:
-        print(f"| {r['object']:<20} | {r['state']:<34} | {r['drawn']:>5} | {r['kept']:>4} | {r['plausible']:>9} | "
-              f"{r['penetration_mm']:>14.1f} | {r['contact_mm']:>10.1f} |")
+def summary_table(rows: list[dict]) -> str:
+    lines = [f"| {'object':<20} | {'state':<34} | drawn | kept | plausible | penetration mm | contact mm |",
+             f"|{'-' * 22}|{'-' * 36}|-------|------|-----------|----------------|------------|"]
+    for r in rows:
+        lines.append(f"| {r['object']:<20} | {r['state']:<34} | {r['drawn']:>5} | {r['kept']:>4} | {r['plausible']:>9} | "
+                     f"{r['penetration_mm']:>14.1f} | {r['contact_mm']:>10.1f} |")
+    return "\n".join(lines)
+
+
+def print_summary(rows: list[dict], seconds: float, out: Path) -> None:
+    print(summary_table(rows))
     print(f"wrote {out} in {seconds} s; open it with: rerun {out}")

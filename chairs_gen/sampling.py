@@ -2,7 +2,8 @@
 diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
 penetration depth, body-side penetration, contact value, interaction prior score), drop those
 over the thresholds, rank the rest and keep `n`; optionally refine the kept ones by penetration
-removal. Used by `chairs-gen sample` and by evaluation.
+removal. `load_sampling_models` finds the models (given or shipped) and the body they need.
+Used by `chairs-gen sample`, `chairs-gen demo` and evaluation.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -20,7 +22,7 @@ from chairs_gen.body.model import BodyModel
 from chairs_gen.body.params import BodyParams
 from chairs_gen.body.voxels import voxelize
 from chairs_gen.data.prepared import MAX_JOINTS
-from chairs_gen.errors import ChairsGenError
+from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 from chairs_gen.interaction.measures import score_interactions
 from chairs_gen.objects.articulated import ArticulatedObject
 
@@ -126,7 +128,7 @@ def score_samples(body: BodyModel, params: BodyParams, obj: ArticulatedObject, s
     return scores
 
 
-def _drop_reasons(scores: dict[str, np.ndarray], settings: SampleSettings) -> dict[str, np.ndarray]:
+def drop_reasons(scores: dict[str, np.ndarray], settings: SampleSettings) -> dict[str, np.ndarray]:
     reasons = {"penetration_depth": scores["penetration_depth"] > settings.max_penetration,
                "body_penetration": scores["body_penetration_max"] > settings.max_body_penetration,
                "no_contact": scores["contact_value"] > settings.max_contact}
@@ -168,7 +170,7 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     if progress:
         progress("scoring")
     scores = score_samples(body, params, obj, state, prior)
-    reasons = _drop_reasons(scores, settings) if settings.filter else {}
+    reasons = drop_reasons(scores, settings) if settings.filter else {}
     dropped = np.zeros(drawn, dtype=bool)
     for mask in reasons.values():
         dropped |= mask
@@ -200,6 +202,61 @@ def load_checkpoint_for_sampling(directory: str | os.PathLike):
         raise ChairsGenError(f"{directory}: a {kind} checkpoint; --checkpoint needs a diffusion model")
     config = read_config(directory)
     return model, int(config["recipe"]["data"]["num_points"]), config
+
+
+def load_prior(directory: str | os.PathLike):
+    """(prior, the name of the body it was trained with) of an interaction-prior checkpoint."""
+    from chairs_gen.body.load import model_name_of_spec
+    from chairs_gen.train.checkpoint import load_model, read_config
+
+    kind, prior = load_model(directory)
+    if kind != "prior":
+        raise ChairsGenError(f"{directory}: a {kind} checkpoint; --prior needs an interaction prior")
+    return prior, model_name_of_spec(read_config(directory)["model"].get("body"))
+
+
+def check_prior_body(prior_body: str, body: BodyModel) -> None:
+    """The prior scores voxels of its own body: another body's are out of its distribution."""
+    if prior_body != body.name:
+        raise ChairsGenError(f"the prior was trained with the {prior_body} body but sampling uses "
+                             f"{body.name}; give a matching --prior or --no-filter")
+
+
+@dataclass
+class SamplingModels:
+    model: object  # PoseDiffusion
+    num_points: int
+    body: BodyModel
+    checkpoint: Path
+    prior: object | None = None  # InteractionPrior
+    prior_dir: Path | None = None
+
+
+def load_sampling_models(checkpoint: str | os.PathLike | None = None, prior: str | os.PathLike | None = None,
+                         body: str | None = None, use_prior: bool = True) -> SamplingModels:
+    """The diffusion model (`checkpoint`, else the shipped one), the body it was trained with
+    (or the `body` spec: a warning when they differ) and, with `use_prior`, the prior (`prior`,
+    else the shipped one when installed), checked to be of the same body."""
+    from chairs_gen.body.load import load_body_model, spec_of_model_name
+
+    checkpoint = Path(checkpoint) if checkpoint else default_model_dir("diffusion")
+    if not (checkpoint / "config.json").exists() and checkpoint == default_model_dir("diffusion"):
+        raise ChairsGenError("no default model is installed with this package; train one "
+                             "(chairs-gen train diffusion ...) and pass --checkpoint RUN/checkpoint")
+    model, num_points, config = load_checkpoint_for_sampling(checkpoint)
+    trained_with = config["model"]["data"].get("body")
+    body_model = load_body_model(body or spec_of_model_name(trained_with))
+    if trained_with and body_model.name != trained_with:
+        warnings.warn(f"the model was trained with the {trained_with} body; its shape parameters (betas) are that "
+                      f"body's, so with {body_model.name} the shapes and pelvis offsets differ", ChairsGenWarning)
+    models = SamplingModels(model, num_points, body_model, checkpoint)
+    if use_prior:
+        shipped = default_model_dir("prior")
+        models.prior_dir = Path(prior) if prior else (shipped if (shipped / "config.json").exists() else None)
+    if models.prior_dir is not None:
+        models.prior, prior_body = load_prior(models.prior_dir)
+        check_prior_body(prior_body, body_model)
+    return models
 
 
 def settings_metadata(settings: SampleSettings) -> dict:

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 from conftest import run_cli
 
 from chairs_gen.demo import DEMO_OBJECTS
@@ -29,3 +34,9 @@ def test_demo_writes_a_recording_and_a_summary(tmp_path):
         drawn, kept = int(cells[2]), int(cells[3])
         assert drawn == 4 and 1 <= kept <= 2
     assert rrd.stat().st_size > 100_000 and f"rerun {rrd}" in result.stdout
+    # the blueprint's text view can show one document only: exactly one under /score_table
+    rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    chunks = subprocess.run([rerun, "rrd", "print", str(rrd)], capture_output=True, text=True, check=True).stdout
+    tables = {line.split(" - ")[1] for line in chunks.splitlines()
+              if " - /score_table" in line and "TextDocument:text" in line}
+    assert tables == {"/score_table"}

@@ -47,6 +47,8 @@ def test_sample_filters_ranks_and_saves(trained, tmp_path):
     assert np.all(np.diff(key) >= 0)
     assert metadata["state"]["seat_lift"] == pytest.approx(0.05)
     assert metadata["settings"]["sampler"] == "ddim" and metadata["settings"]["seed"] == 3
+    # --max-penetration is the threshold both ways (object in body, body in object)
+    assert metadata["settings"]["max_body_penetration"] == pytest.approx(0.05)
 
 
 def test_impossible_thresholds_keep_the_best_and_say_so(trained, tmp_path):

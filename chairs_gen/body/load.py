@@ -33,6 +33,13 @@ def load_body_model(spec: str | None = None) -> BodyModel:
     return load_smplx_model(path, gender)
 
 
+def model_name_of_spec(spec: str | None) -> str:
+    """The `name` of the body a spec loads, without loading it: `open` -> `open`,
+    `smplx[:PATH][:GENDER]` -> `smplx-GENDER` (as `BodyModel.name` says)."""
+    kind, _, gender = parse_body_spec(spec)
+    return "open" if kind == "open" else f"smplx-{gender}"
+
+
 def spec_of_model_name(name: str | None) -> str | None:
     """A body model's `name` (as manifests and checkpoints record it) back to a spec: `open`
     -> None (the default), `smplx-male` -> `smplx::male` (files from $CHAIRS_GEN_SMPLX_DIR)."""

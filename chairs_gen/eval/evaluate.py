@@ -46,19 +46,22 @@ def _ground_truth(dataset: PreparedDataset, body) -> dict[str, dict]:
 
 
 def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: str = "test", n: int = 32,
-             variants=tuple(VARIANTS), prior=None, states_per_object: int = 4, seed: int = 0,
+             variants=tuple(VARIANTS), prior: str | os.PathLike | None = None, states_per_object: int = 4, seed: int = 0,
              objects: list[str] | None = None, progress=None, keep_samples: bool = False) -> dict:
-    from chairs_gen.body.load import load_body_model
-    from chairs_gen.sampling import SampleSettings, load_checkpoint_for_sampling, sample_interactions
+    from chairs_gen.body.load import load_body_model, spec_of_model_name
+    from chairs_gen.sampling import (SampleSettings, check_prior_body, load_checkpoint_for_sampling, load_prior,
+                                     sample_interactions)
 
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
         raise ChairsGenError(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
-    from chairs_gen.body.load import spec_of_model_name
-
     model, num_points, config = load_checkpoint_for_sampling(checkpoint)
     body_spec = spec_of_model_name(config["model"]["data"].get("body"))
     body = load_body_model(body_spec)
+    prior_model = None
+    if prior is not None:  # a prior checkpoint folder, for the filtered variants' prior score
+        prior_model, prior_body = load_prior(prior)
+        check_prior_body(prior_body, body)
     dataset = PreparedDataset(data, split, num_points=num_points)
     if len(dataset) == 0:
         raise ChairsGenError(f"{data}: the {split!r} split is empty")
@@ -83,7 +86,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
                 if progress:
                     progress(f"{variant}: {object_id}")
                 samples = sample_interactions(model, body, obj, gt["states"][pick], settings, num_points=num_points,
-                                              prior=prior)
+                                              prior=prior_model)
                 if samples.report.get("fallback"):  # nothing passed: the filter kept none
                     continue
                 with torch.no_grad():

@@ -53,8 +53,11 @@ def score_table(scores: dict[str, np.ndarray]) -> str:
 def log_samples(rec: rr.RecordingStream, obj: ArticulatedObject, states: torch.Tensor, body: BodyModel,
                 params: BodyParams, scores: dict[str, np.ndarray] | None = None, *, overlay: bool = False,
                 spacing: float = 2.0, points: bool = False, trajectory: list[BodyParams] | None = None,
-                title: str = "samples", root: str = "samples", origin=(0.0, 0.0, 0.0)) -> None:
-    """Log `params` (K bodies) with `obj` at `states` ((J,) shared or (K, J) per sample)."""
+                title: str = "samples", root: str = "samples", origin=(0.0, 0.0, 0.0), table: bool = True) -> None:
+    """Log `params` (K bodies) with `obj` at `states` ((J,) shared or (K, J) per sample) under
+    `root`, their scores under `scores/<root>` and, with `table`, a score table as the recording's
+    one `score_table` document (the blueprint's text view shows a single document: several sets
+    in one recording log their own summary there instead)."""
     scores = scores or {}
     count = params.batch_size
     states = obj.as_states(states)
@@ -81,10 +84,10 @@ def log_samples(rec: rr.RecordingStream, obj: ArticulatedObject, states: torch.T
     for i in range(count):  # scores over the sample timeline: plotted and sortable
         rec.set_time("sample", sequence=i)
         for name, values in scores.items():
-            rec.log(f"scores/{root}/{name}" if root != "samples" else f"scores/{name}", rr.Scalars(float(values[i])))
+            rec.log(f"scores/{root}/{name}", rr.Scalars(float(values[i])))
     rec.reset_time()
-    if scores:
-        rec.log("score_table" if root == "samples" else f"score_table/{root}", rr.TextDocument(f"## {title}\n\n" + score_table(scores),
+    if scores and table:
+        rec.log("score_table", rr.TextDocument(f"## {title}\n\n" + score_table(scores),
                                                media_type=rr.MediaType.MARKDOWN), static=True)
     for step, step_params in enumerate(trajectory or []):
         rec.set_time("denoising_step", sequence=step)
