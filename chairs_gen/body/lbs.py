@@ -17,7 +17,7 @@ from smplx.lbs import batch_rigid_transform, blend_shapes
 def pose_body(
     betas: torch.Tensor,  # (B, K)
     rotations: torch.Tensor,  # (B, J, 3, 3) local joint rotations, root first
-    v_template: torch.Tensor,  # (V, 3) (or the subset)
+    v_template: torch.Tensor,  # (V, 3)
     shapedirs: torch.Tensor,  # (V, 3, K)
     joint_template: torch.Tensor,  # (J, 3)
     joint_shapedirs: torch.Tensor,  # (J, 3, K)
@@ -29,25 +29,21 @@ def pose_body(
     """Posed vertices (B, V or M, 3) and joints (B, J, 3), before the global translation."""
     batch = betas.shape[0]
     joints_rest = joint_template + blend_shapes(betas, joint_shapedirs)
-    pose_offsets = None
+    per_body = None
+    if vertex_ids is not None and vertex_ids.dim() == 2:  # shape the union once, then each body's own
+        vertex_ids, per_body = vertex_ids.unique(return_inverse=True)
+    if vertex_ids is not None:
+        v_template, shapedirs, lbs_weights = v_template[vertex_ids], shapedirs[vertex_ids], lbs_weights[vertex_ids]
+        if posedirs is not None:
+            posedirs = posedirs.reshape(posedirs.shape[0], -1, 3)[:, vertex_ids].reshape(posedirs.shape[0], -1)
+    v_shaped = v_template + blend_shapes(betas, shapedirs)
     if posedirs is not None:
         eye = torch.eye(3, dtype=rotations.dtype, device=rotations.device)
         pose_feature = (rotations[:, 1:] - eye).reshape(batch, -1)
-        if vertex_ids is not None and vertex_ids.dim() == 1:
-            posedirs = posedirs.reshape(posedirs.shape[0], -1, 3)[:, vertex_ids].reshape(posedirs.shape[0], -1)
-        pose_offsets = (pose_feature @ posedirs).reshape(batch, -1, 3)
-        if vertex_ids is not None and vertex_ids.dim() == 2:  # all offsets, then each body's subset
-            pose_offsets = pose_offsets.gather(1, vertex_ids[..., None].expand(-1, -1, 3))
-    if vertex_ids is None:
-        v_shaped = v_template + blend_shapes(betas, shapedirs)
-    elif vertex_ids.dim() == 1:
-        v_shaped = v_template[vertex_ids] + blend_shapes(betas, shapedirs[vertex_ids])
-        lbs_weights = lbs_weights[vertex_ids]
-    else:  # per body: (B, M, ...) arrays; the weights matmul below broadcasts over them too
-        v_shaped = v_template[vertex_ids] + torch.einsum("bl,bmkl->bmk", betas, shapedirs[vertex_ids])
-        lbs_weights = lbs_weights[vertex_ids]
-    if pose_offsets is not None:
-        v_shaped = v_shaped + pose_offsets
+        v_shaped = v_shaped + (pose_feature @ posedirs).reshape(batch, -1, 3)
+    if per_body is not None:  # (B, M, ...): the weights matmul below broadcasts over them
+        v_shaped = v_shaped.gather(1, per_body[..., None].expand(-1, -1, 3))
+        lbs_weights = lbs_weights[per_body]
     joints, transforms = batch_rigid_transform(rotations, joints_rest, parents, dtype=rotations.dtype)
     per_vertex = (lbs_weights @ transforms.reshape(batch, -1, 16)).reshape(batch, -1, 4, 4)
     vertices = (per_vertex[..., :3, :3] @ v_shaped[..., None]).squeeze(-1) + per_vertex[..., :3, 3]
