@@ -26,11 +26,11 @@ def config_from_dict(cls, values: dict[str, Any] | None, where: str):
     unknown = sorted(set(values) - set(names))
     if unknown:
         raise ChairsGenError(f"{where}: unknown key(s) {', '.join(unknown)}; valid: {', '.join(names)}")
-    has_defaults = all(f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
-                       for f in fields)
-    defaults = cls() if has_defaults else None
+    defaults = {f.name: f.default if f.default is not dataclasses.MISSING
+                else f.default_factory() if f.default_factory is not dataclasses.MISSING else None
+                for f in fields}
     for key, value in values.items():
-        default = getattr(defaults, key, None)
+        default = defaults[key]
         if isinstance(default, tuple) and isinstance(value, list):
             values[key] = _tuples(value)
         elif isinstance(default, bool) and not isinstance(value, bool):

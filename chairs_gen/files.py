@@ -16,6 +16,8 @@ from typing import Iterator
 
 import numpy as np
 
+from chairs_gen.errors import ChairsGenError
+
 
 def cache_dir(*parts: str) -> Path:
     """`$CHAIRS_GEN_CACHE_DIR` (default `~/.cache/chairs_gen`) joined with `parts`, created."""
@@ -60,12 +62,10 @@ def write_text(path: str | os.PathLike, text: str) -> None:
         tmp.write_text(text)
 
 
-def read_versioned_json(path: str | os.PathLike, version: int, missing: str, error=None) -> dict:
+def read_versioned_json(path: str | os.PathLike, version: int, missing: str,
+                        error: type[ChairsGenError] = ChairsGenError) -> dict:
     """A JSON file with a `format_version` entry: `missing` is the message when the file is absent;
     malformed JSON and another version are errors too (of class `error`, a ChairsGenError)."""
-    from chairs_gen.errors import ChairsGenError
-
-    error = error or ChairsGenError
     path = Path(path)
     if not path.is_file():
         raise error(missing)

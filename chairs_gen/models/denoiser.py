@@ -341,6 +341,14 @@ class TokenLayout:
     def for_tokenizer(cls, tokenizer: BodyTokenizer, **sizes):
         return cls(**cls.layout_of(tokenizer), **sizes)
 
+    def _check_layout(self) -> None:
+        """For the configs' `__post_init__`: tuples (JSON gives lists back; tuples compare and
+        hash) and one width per token."""
+        object.__setattr__(self, "token_types", tuple(int(k) for k in self.token_types))
+        object.__setattr__(self, "token_widths", tuple(int(w) for w in self.token_widths))
+        if len(self.token_types) != len(self.token_widths) or not self.token_types:
+            raise ChairsGenError(f"{type(self).__name__}: token_types and token_widths need one entry per token")
+
 
 @dataclass(frozen=True)
 class DenoiserConfig(TokenLayout):
@@ -365,14 +373,9 @@ class DenoiserConfig(TokenLayout):
     null_tokens: int = 4
 
     def __post_init__(self):
-        # JSON gives lists back; keep tuples so configs compare and hash.
-        object.__setattr__(self, "token_types", tuple(int(k) for k in self.token_types))
-        object.__setattr__(self, "token_widths", tuple(int(w) for w in self.token_widths))
-        if len(self.token_types) != len(self.token_widths) or not self.token_types:
-            raise ChairsGenError("DenoiserConfig: token_types and token_widths need one entry per token")
+        self._check_layout()
         if self.width % self.heads:
             raise ChairsGenError(f"DenoiserConfig: width {self.width} must divide by heads {self.heads}")
-
 
 
 def _modulate(x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
@@ -514,17 +517,13 @@ class SceneDiffuserConfig(TokenLayout):
     null_tokens: int = 4
 
     def __post_init__(self):
-        object.__setattr__(self, "token_types", tuple(int(k) for k in self.token_types))
-        object.__setattr__(self, "token_widths", tuple(int(w) for w in self.token_widths))
-        if len(self.token_types) != len(self.token_widths) or not self.token_types:
-            raise ChairsGenError("SceneDiffuserConfig: token_types and token_widths need one entry per token")
+        self._check_layout()
         if self.use_position_embedding is None:
             object.__setattr__(self, "use_position_embedding", len(self.token_types) > 1)
         inner = self.heads * self.head_dim
         if self.d_model % self.norm_groups or inner % self.norm_groups:
             raise ChairsGenError(f"SceneDiffuserConfig: d_model {self.d_model} and heads * head_dim {inner} "
                                  f"must divide by norm_groups {self.norm_groups} (GroupNorm)")
-
 
 
 class ChannelGroupNorm(nn.GroupNorm):
