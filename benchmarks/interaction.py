@@ -29,6 +29,7 @@ def main() -> None:
     from chairs_gen.body import load_body_model
     from chairs_gen.body.voxels import voxelize
     from chairs_gen.interaction import remove_penetration, score_interactions
+    from chairs_gen.interaction.measures import object_in_body_depth
     from chairs_gen.objects.procedural import generate_object
 
     body = load_body_model()
@@ -44,16 +45,14 @@ def main() -> None:
         out_clear = body(clear)
     surface = chair.surface_points(state, 2048, seed=0).points
     dense = chair.surface_points(state, 30000, seed=0)
-    one = params[0]
     rows = [
         ("body forward (LBS), 32 bodies x 13,718 vertices", timed(lambda: body(params), args.repeats)),
         ("all measures, 32 bodies vs 7-part object, all penetrating",
          timed(lambda: score_interactions(out.vertices, body.faces, chair, state, surface), args.repeats)),
+        ("  of which CHAIRS penetration depth (object points in bodies)",
+         timed(lambda: object_in_body_depth(surface.expand(32, -1, -1), out.vertices, body.faces), args.repeats)),
         ("all measures, 32 bodies vs 7-part object, none penetrating",
          timed(lambda: score_interactions(out_clear.vertices, body.faces, chair, state, surface), args.repeats)),
-        ("  of which CHAIRS penetration depth (object points in bodies)",
-         timed(lambda: __import__("chairs_gen.interaction.measures", fromlist=["x"]).object_in_body_depth(
-             surface.expand(32, -1, -1), out.vertices, body.faces), args.repeats)),
         ("voxels, 1 body, 64^3", timed(lambda: voxelize(out.vertices[:1], body.faces, out.joints[:1, 0],
                                                           params.global_orient[:1], resolutions=(64,)), args.repeats)),
         ("voxels, 1 body + object, 64/32/16/8",
@@ -68,7 +67,6 @@ def main() -> None:
     print(f"|{'-' * 64}|{'-' * 11}|")
     for name, ms in rows:
         print(f"| {name:<62} | {ms:>9.1f} |")
-    del one
 
 
 if __name__ == "__main__":

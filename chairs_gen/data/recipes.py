@@ -4,7 +4,7 @@ sofa, the same number of interactions: the contrast the paper draws with COUCH).
 
 Generation is per object: its applicable programs share the object's budget of interactions and
 are solved together in mixed batches, asking each program for as many attempts as its yield so far
-says it needs; after three rounds the best-converging programs make up what the others could not
+says it needs; after two rounds (`ROUNDS`) the best-converging programs make up what the others could not
 deliver. One shard per object is written atomically, so an interrupted run resumes where it
 stopped, and everything is deterministic by seed.
 """
@@ -27,8 +27,7 @@ from chairs_gen.body.model import BodyModel
 from chairs_gen.data.prepared import object_entry, shard_entry, split_by_object, write_manifest
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.files import save_npz
-from chairs_gen.interaction.synth import PROGRAMS, Synthesizer, applicable
-from chairs_gen.interaction.synth.engine import seat_width
+from chairs_gen.interaction.synth import PROGRAMS, Synthesizer, applicable_programs
 from chairs_gen.objects import load_object
 from chairs_gen.objects.procedural import FAMILIES, generate_object, generate_objects, write_object
 
@@ -69,8 +68,7 @@ def _generate_for_object(synth: Synthesizer, obj, per_object: int, seed: int) ->
     """`per_object` valid interactions shared by the object's applicable programs, solved in mixed
     batches (one optimisation serves many programs); what a hard program cannot deliver in
     `ROUNDS` tries goes to the programs that converge best."""
-    width = seat_width(obj)
-    programs = [p for p in PROGRAMS.values() if applicable(p, set(obj.part_categories), width)]
+    programs = applicable_programs(obj)
     if per_object < len(programs):  # fewer interactions than programs: a seeded choice of programs
         chosen = np.random.default_rng(seed).choice(len(programs), per_object, replace=False)
         programs = [programs[i] for i in sorted(chosen)]
@@ -142,10 +140,10 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
                        progress: Callable[[str], None] | None = None) -> dict:
     """Write (or resume) a prepared synthetic dataset; returns its manifest.
 
-    With `workers` > 1, objects are generated in that many processes with one torch thread each:
-    the engine's many small tensor ops use a second thread poorly (1.2x on the 2-core development
-    VM), a second process better (1.3x there; more where cores do not share as much). Results are
-    deterministic by seed for a given number of workers.
+    With `workers` > 1, objects are generated in that many processes that split the torch threads
+    between them (one each on 2 cores): the engine's many small tensor ops use a second thread
+    poorly (1.2x on the 2-core development VM), a second process better (1.3x there). Results are
+    deterministic by seed for a given number of workers and threads.
     """
     if recipe_name not in RECIPES:
         raise ChairsGenError(f"unknown recipe {recipe_name!r}; recipes: {', '.join(RECIPES)}")

@@ -85,7 +85,6 @@ class BodySurfaces:
     def __init__(self, faces: torch.Tensor, device: torch.device):
         wp, _ = _warp()
         self.device = wp.device_from_torch(device)
-        self.num_vertices = int(faces.max()) + 1
         self.indices = wp.array(faces.to(torch.int32).reshape(-1).cpu().numpy(), dtype=int, device=self.device)
         self.meshes: list = []
 

@@ -1,8 +1,8 @@
 """Plausibility measures of bodies against an articulated object, batched.
 
 - `penetration_depth` (CHAIRS paper): the maximum depth of the object's surface inside the human
-  body: object surface points inside each body and their distance to its surface, from one
-  closest-point query per point on a refit Warp BVH (winding number along a ray; `body_surface.py`).
+  body: object surface points inside each body (winding number counted along a ray) and their
+  distance to its surface (a closest-point query), on a refit Warp BVH per body (`body_surface.py`).
 - `body_penetration_max/mean`: depth of body vertices inside the object (object SDF); mean over the
   penetrating vertices (0 when none).
 - `penetration_volume`: voxels occupied by both body and object at 64^3 (m^3), optional.

@@ -8,9 +8,9 @@
 4. Body parameters (translation, root and body rotations as residual 6D rotations) are optimised by
    gradient descent to reach the target skeleton while staying close to the input pose, with a
    penetration term on the body's vertices (a fixed subset per body: its vertices inside or near
-   the object plus an even spread) so the result is free of penetration and not only near it, and a contact term that
-   keeps the body touching where it touched (the closest of the vertices that were inside or
-   within 2 cm stays within `margin` of the surface).
+   the object plus an even spread) so the result is free of penetration and not only near it,
+   and a contact term that keeps the body touching where it touched (the closest of the vertices
+   that were inside or within 2 cm stays within `margin` of the surface).
 A body without penetration is returned unchanged.
 """
 

@@ -33,7 +33,7 @@ from chairs_gen.interaction.measures import CONTACT_THRESHOLD
 from chairs_gen.interaction.removal import RemovalConfig, remove_penetration
 from chairs_gen.interaction.synth.anatomy import clamp_to_limits, joint, limit_violation
 from chairs_gen.errors import ChairsGenError
-from chairs_gen.interaction.synth.programs import FLOOR, Contact, Program, applicable
+from chairs_gen.interaction.synth.programs import FLOOR, PROGRAMS, Contact, Program, applicable, inapplicable_reason
 from chairs_gen.objects.articulated import ArticulatedObject
 
 DEG = math.pi / 180
@@ -131,6 +131,12 @@ def seat_width(obj: ArticulatedObject) -> float | None:
         return None
     box = seat_footprint(obj, obj.default_state[None])[0]
     return float(box[1, 1] - box[0, 1])
+
+
+def applicable_programs(obj: ArticulatedObject) -> list[Program]:
+    """The programs `obj` supports (its parts, its seat width), in `PROGRAMS` order."""
+    width, categories = seat_width(obj), set(obj.part_categories)
+    return [p for p in PROGRAMS.values() if applicable(p, categories, width)]
 
 
 def usable_seat(obj: ArticulatedObject, states: torch.Tensor, heights: torch.Tensor,
@@ -344,14 +350,9 @@ class Synthesizer:
         unique = list({p.name: p for p in programs}.values())
         width = seat_width(obj)
         for p in unique:
-            if not applicable(p, set(obj.part_categories), width):
-                missing = sorted(set(p.requires) - set(obj.part_categories)) or sorted(p.excludes)
-                if p.min_seat_width and (width or 0.0) < p.min_seat_width:
-                    raise ChairsGenError(f"{obj.name}: program {p.name!r} needs a seat at least {p.min_seat_width} m "
-                                         f"wide (this one: {width or 0:.2f} m)")
-                raise ChairsGenError(f"{obj.name}: program {p.name!r} needs parts {', '.join(missing)}"
-                                     if set(p.requires) - set(obj.part_categories)
-                                     else f"{obj.name}: program {p.name!r} excludes parts {', '.join(missing)}")
+            reason = inapplicable_reason(p, set(obj.part_categories), width)
+            if reason:
+                raise ChairsGenError(f"{obj.name}: program {p.name!r} {reason}")
         generator = torch.Generator().manual_seed(seed)
         states = torch.zeros(len(programs), obj.num_joints)
         for p in unique:

@@ -128,9 +128,20 @@ PROGRAMS = {
 }
 
 
-def applicable(program: Program, categories: set[str], seat_width: float | None = None) -> bool:
-    """The object has the parts the program needs, none it excludes, and a wide enough seat
-    (`seat_width`, m; unknown counts as too narrow for programs that need one)."""
+def inapplicable_reason(program: Program, categories: set[str], seat_width: float | None = None) -> str | None:
+    """Why `program` cannot run on an object with these part `categories` and seat width (m;
+    None: unknown, too narrow for programs that need a long seat), or None when it can."""
+    missing = sorted(set(program.requires) - categories)
+    if missing:
+        return f"needs parts {', '.join(missing)}"
+    excluded = sorted(set(program.excludes) & categories)
+    if excluded:
+        return f"excludes parts {', '.join(excluded)}"
     if program.min_seat_width and (seat_width is None or seat_width < program.min_seat_width):
-        return False
-    return set(program.requires) <= categories and not set(program.excludes) & categories
+        return f"needs a seat at least {program.min_seat_width} m wide (this one: {seat_width or 0:.2f} m)"
+    return None
+
+
+def applicable(program: Program, categories: set[str], seat_width: float | None = None) -> bool:
+    """The object has the parts the program needs, none it excludes, and a wide enough seat."""
+    return inapplicable_reason(program, categories, seat_width) is None
