@@ -96,6 +96,10 @@ def test_lift_raises_the_seat_and_keeps_the_base_on_the_floor():
         assert math.isclose(obj.seat_height(state), h0 + value, abs_tol=1e-4)
         torch.testing.assert_close(obj.part_transforms(state)[0, base], rest[base], atol=1e-5, rtol=0)
         assert abs(obj.bounds(state)[0, 2]) < 1e-4  # still standing on the floor
+    # all states at once (the seat part's own ray intersector) gives the same heights
+    values = torch.linspace(low, high, 5)
+    states = torch.stack([obj.state({"seat_lift": float(v)}) for v in values])
+    torch.testing.assert_close(obj.seat_heights(states), h0 + values.to(torch.float32), atol=1e-4, rtol=0)
 
 
 def test_swivel_turns_the_base_under_a_seat_that_keeps_facing_x():

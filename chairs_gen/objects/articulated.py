@@ -404,16 +404,31 @@ class ArticulatedObject:
     def seat_height(self, state=None) -> float | None:
         """Height of the sitting surface: the topmost hit of a vertical ray through the root origin
         on the seat parts (or on the whole object if it has no seat part); None if it misses."""
-        state = self.default_state if state is None else state
-        meshes = self.posed_meshes(state)
-        seats = [m for m in meshes if m.metadata["category"] == "chair_seat"] or meshes
-        target = trimesh.util.concatenate(seats)
-        origin_xy = self._root_placement[:2, 3].cpu().numpy()  # the root keeps its rest x, y
-        top = target.bounds[1, 2] + 1.0
-        hits, _, _ = target.ray.intersects_location(
-            ray_origins=[[origin_xy[0], origin_xy[1], top]], ray_directions=[[0.0, 0.0, -1.0]]
-        )
-        return float(hits[:, 2].max()) if len(hits) else None
+        height = float(self.seat_heights(self.default_state if state is None else state)[0])
+        return None if math.isnan(height) else height
+
+    def seat_heights(self, states) -> torch.Tensor:
+        """`seat_height` at each of the states (B, J): (B,), NaN where the ray misses.
+
+        The downward ray is moved into each seat part's own frame, so every part's mesh (and its
+        cached ray intersector) serves all states at once.
+        """
+        transforms = self.part_transforms(self.as_states(states)).detach().cpu().double().numpy()  # (B, P, 4, 4)
+        seats = [i for i, c in enumerate(self.part_categories) if c == "chair_seat"] or list(range(len(self.parts)))
+        origin = np.append(self._root_placement[:2, 3].cpu().numpy(), 0.0)  # the root keeps its rest x, y
+        origin[2] = max(transforms[:, i, 2, 3].max() + self.parts[i].mesh.bounding_sphere.primitive.radius
+                        for i in seats) + 1.0
+        heights = np.full(len(transforms), -np.inf)
+        for i in seats:
+            part_t_world = np.linalg.inv(transforms[:, i])
+            origins = part_t_world[:, :3, :3] @ origin + part_t_world[:, :3, 3]
+            directions = part_t_world[:, :3, :3] @ np.array([0.0, 0.0, -1.0])
+            hits, rays, _ = self.parts[i].mesh.ray.intersects_location(origins, directions)
+            if len(hits):
+                z = np.einsum("nj,nj->n", transforms[rays, i, 2, :3], hits) + transforms[rays, i, 2, 3]
+                np.maximum.at(heights, rays, z)
+        heights[np.isinf(heights)] = np.nan
+        return torch.as_tensor(heights, dtype=self.dtype)
 
     def info(self, state=None) -> dict:
         """Parts, joints, bounding box, seat height and family at one state (JSON-ready)."""

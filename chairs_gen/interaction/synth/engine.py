@@ -3,8 +3,8 @@
 For B (object state, program) pairs at once:
 1. start from the program's template pose with random variation, a random body shape, the trunk
    leaning as the program (or the backrest) says, the pelvis over the seat;
-2. optimise translation, root rotation (6D residual) and body pose (axis-angle) with Adam through
-   the body model on a fixed vertex subset: contact terms (vertex groups to object part categories,
+2. optimise translation, root rotation (6D residual) and body pose (axis-angle) with Adam (each
+   sample's gradient norm clipped) through the body model on a fixed vertex subset: contact terms (vertex groups to object part categories,
    by the object's per-part SDF), no penetration, anatomical joint limits, closeness to the
    template (naturalness), the pelvis over the seat (balance), the trunk along the backrest for
    programs that lean on it, and optional pulls (resting feet to the floor, or to the foot ring
@@ -47,8 +47,13 @@ SPREAD = 400  # evenly spread vertices for the no-penetration term
 
 @dataclass(frozen=True)
 class SynthConfig:
-    steps: int = 50
+    steps: int = 40
     learning_rate: float = 0.03
+    # each sample's gradient norm is clipped to this before the Adam step: one step into the seat
+    # makes a penetration gradient ~100x the usual, and Adam's second-moment estimate then
+    # remembers it for the rest of the solve, shrinking every later step (bodies froze ~5-15 cm
+    # above the seat: the main reason for rejection before this clip)
+    gradient_clip: float = 20.0
     contact_weight: float = 40.0
     penetration_weight: float = 200.0
     limit_weight: float = 10.0
@@ -68,6 +73,14 @@ class SynthResult:
     contact_distance: torch.Tensor  # (B, C) per required contact, m
     states: torch.Tensor  # (B, J)
     programs: list[str]  # the program of each sample
+
+
+def clip_per_sample(parameters: Sequence[torch.Tensor], max_norm: float) -> None:
+    """Scale each sample's gradient (row b of every parameter, together) to norm <= `max_norm`, in place."""
+    norm = sum(p.grad.square().flatten(1).sum(1) for p in parameters).sqrt()
+    scale = (max_norm / norm.clamp(min=1e-12)).clamp(max=1.0)
+    for p in parameters:
+        p.grad.mul_(scale.reshape(-1, *[1] * (p.grad.ndim - 1)))
 
 
 def _rot_y(angle: torch.Tensor) -> torch.Tensor:
@@ -248,7 +261,7 @@ class Synthesizer:
         contacts = list(dict.fromkeys(c for p in programs for c in p.contacts))
         uses = torch.tensor([[c in p.contacts for c in contacts] for p in programs], dtype=torch.float32)  # (n, C)
         footprint = seat_footprint(obj, states)
-        heights = torch.tensor([obj.seat_height(s) for s in states])
+        heights = obj.seat_heights(states)
         high_seat = heights > HIGH_SEAT
         rear, front = usable_seat(obj, states, heights, footprint)
         target_x = rear + (front - rear) * depth
@@ -295,6 +308,7 @@ class Synthesizer:
                     + cfg.prior_weight * (pose - pose0).square().sum((1, 2)) + cfg.prior_weight * d_orient.square().sum(1))
             optimiser.zero_grad()
             loss.sum().backward()
+            clip_per_sample([transl, d_orient, pose], cfg.gradient_clip)
             optimiser.step()
         with torch.no_grad():
             orient = orient0 @ rotation_6d_to_matrix(identity_6d + d_orient)
