@@ -38,7 +38,7 @@ def main() -> None:
         if not (run / CHECKPOINT_DIR / "config.json").exists():
             run_training("prior", ROOT / "training" / f"{name}.toml", data=args.data, out=run, overrides=overrides)
         seconds = time.perf_counter() - start
-        results[name] = {**evaluate_prior(run / CHECKPOINT_DIR, args.data, args.split), "train_seconds": round(seconds)}
+        results[name] = {**evaluate_prior(run / CHECKPOINT_DIR, args.data, args.split, progress=True), "train_seconds": round(seconds)}
     print("| model | split | pairs | AUROC | score real | score perturbed | train s |")
     print("|---|---|---|---|---|---|---|")
     for name, r in results.items():

@@ -7,7 +7,7 @@ from chairs_gen.errors import ChairsGenError
 from chairs_gen.geometry import matrix_to_axis_angle
 from chairs_gen.interaction.synth import PROGRAMS, Synthesizer
 from chairs_gen.interaction.synth.anatomy import BODY_LOWER, BODY_UPPER
-from chairs_gen.interaction.synth.engine import back_lean, seat_footprint
+from chairs_gen.interaction.synth.engine import back_lean, clip_per_sample, seat_footprint
 from chairs_gen.objects.procedural import generate_object
 
 J = {"pelvis": 0, "left_hip": 1, "right_hip": 2, "left_knee": 4, "right_knee": 5, "left_ankle": 7,
@@ -156,3 +156,21 @@ def test_the_pose_responds_to_the_seat_height(synth, open_body):
     assert result.valid.any()
     lowest_foot = out.vertices[:, open_body.vertex_groups["feet"], 2].amin(1)
     assert (lowest_foot > 0.5 * ring_height).all(), (lowest_foot, ring_height)
+
+
+def test_clip_per_sample_bounds_each_samples_gradient_and_keeps_its_direction():
+    g = torch.Generator().manual_seed(0)
+    params = [torch.zeros(5, 3, requires_grad=True), torch.zeros(5, 21, 3, requires_grad=True)]
+    grads = [torch.randn(5, 3, generator=g), torch.randn(5, 21, 3, generator=g)]
+    grads[0][2] *= 1000  # one sample with a spike, as a first step into the seat gives
+    grads[1][2] *= 1000
+    for p, grad in zip(params, grads):
+        p.grad = grad.clone()
+    norms = (grads[0].square().sum(1) + grads[1].square().sum((1, 2))).sqrt()
+    max_norm = float(norms.sort().values[2])  # two samples above, two below, one at it
+    clip_per_sample(params, max_norm)
+    after = (params[0].grad.square().sum(1) + params[1].grad.square().sum((1, 2))).sqrt()
+    torch.testing.assert_close(after, norms.clamp(max=max_norm))
+    for p, grad in zip(params, grads):  # every sample's gradient is only scaled
+        scale = (after / norms).reshape(-1, *[1] * (grad.ndim - 1))
+        torch.testing.assert_close(p.grad, grad * scale)

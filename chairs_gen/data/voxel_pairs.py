@@ -141,8 +141,11 @@ class VoxelPairs(Dataset):
                 "shards": shards, "body": self.body.name, "resolutions": list(self.resolutions),
                 "seed": self.seed, "object_points": self.object_points, "perturbation": asdict(self.perturbation)}
 
-    def precompute(self, cache_path: str | os.PathLike, batch_size: int = 16) -> "VoxelPairs":
-        """Voxelise every pair once into `cache_path` (or load it if it matches) and serve from it."""
+    def precompute(self, cache_path: str | os.PathLike, batch_size: int = 16, progress: bool = False) -> "VoxelPairs":
+        """Voxelise every pair once into `cache_path` (or load it if it matches) and serve from it;
+        `progress` shows a bar (thousands of pairs take minutes)."""
+        from tqdm import tqdm
+
         if len(self) == 0:
             raise ChairsGenError(f"{self.dataset.directory}: the {self.dataset.split} split has no samples to voxelise")
         cache_path = Path(cache_path)
@@ -153,12 +156,15 @@ class VoxelPairs(Dataset):
                 self.cache = data
                 return self
         packed: dict[str, list[np.ndarray]] = {}
+        bar = tqdm(total=len(self), desc=f"voxel pairs ({self.dataset.split})", unit="pair", disable=not progress)
         for start in range(0, len(self), batch_size):
             grids = self.compute(list(range(start, min(start + batch_size, len(self)))))
+            bar.update(len(grids["object_id"]))
             for name, value in grids.items():
                 if name != "object_id":  # (B, R, R, R) bool -> (B, R^3 / 8) uint8
                     value = np.packbits(value.reshape(len(value), -1), axis=1)
                 packed.setdefault(name, []).append(value)
+        bar.close()
         arrays = {name: np.concatenate(parts) for name, parts in packed.items()}
         arrays["key"] = np.array(key)
         with atomic_path(cache_path) as tmp:

@@ -26,9 +26,10 @@ def prior_scores(prior: InteractionPrior, pairs, batch_size: int = 32) -> tuple[
 
 
 def evaluate_prior(checkpoint: str | os.PathLike, data: str | os.PathLike, split: str = "test",
-                   body: str | None = None, seed: int = 1234) -> dict:
+                   body: str | None = None, seed: int = 1234, progress: bool = False) -> dict:
     """AUROC and mean scores of the prior at `checkpoint` on the `split` of the prepared `data`;
-    the negatives are drawn with their own seed (not those seen in training)."""
+    the negatives are drawn with their own seed (not those seen in training). `progress` shows
+    the voxelising of the split's pairs."""
     from chairs_gen.body.load import load_body_model
     from chairs_gen.train.checkpoint import load_model, read_config
     from chairs_gen.train.prior_task import voxel_pairs
@@ -37,7 +38,7 @@ def evaluate_prior(checkpoint: str | os.PathLike, data: str | os.PathLike, split
     if kind != "prior":
         raise ChairsGenError(f"{checkpoint}: a {kind} checkpoint, not an interaction prior")
     body_spec = body or read_config(checkpoint)["model"].get("body", "open")
-    pairs = voxel_pairs(Path(data), split, load_body_model(body_spec), prior.config.resolutions, seed)
+    pairs = voxel_pairs(Path(data), split, load_body_model(body_spec), prior.config.resolutions, seed, progress)
     if len(pairs) == 0:
         raise ChairsGenError(f"{data}: the {split!r} split is empty")
     real, fake = prior_scores(prior, pairs)

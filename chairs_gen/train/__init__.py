@@ -31,7 +31,7 @@ def run_training(kind: str, config: str | Path, *, data: str | None = None, out:
         if recipe.train.threads:
             torch.set_num_threads(recipe.train.threads)
         torch.manual_seed(recipe.train.seed)
-        task = build_task(recipe, data)
+        task = build_task(recipe, data, progress=progress and world.main)
         trainer = Trainer(recipe, task, out, world, progress=progress)
         if resume:
             trainer.resume()

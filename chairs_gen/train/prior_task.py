@@ -34,7 +34,7 @@ class PriorModel(nn.Module):
         return loss, {k: v for k, v in metrics.items() if k != "loss"}
 
 
-def voxel_pairs(directory: Path, split: str, body, resolutions, seed: int, progress: bool = True):
+def voxel_pairs(directory: Path, split: str, body, resolutions, seed: int, progress: bool = False):
     """The split's voxel pairs, precomputed into (or read from) the cache folder."""
     from chairs_gen.data.voxel_pairs import VoxelPairs
 
@@ -45,13 +45,13 @@ def voxel_pairs(directory: Path, split: str, body, resolutions, seed: int, progr
     key = json.dumps({"dir": str(directory.resolve()), "split": split, "manifest": read_manifest(directory)["counts"],
                       **pairs.cache_key()}, sort_keys=True, default=str)
     path = cache_dir("voxel_pairs") / f"{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
-    return pairs.precompute(path)
+    return pairs.precompute(path, progress=progress)
 
 
 class PriorTask:
     kind = "prior"
 
-    def __init__(self, recipe: Recipe, data_dir: str | Path | None = None):
+    def __init__(self, recipe: Recipe, data_dir: str | Path | None = None, progress: bool = False):
         from chairs_gen.body.load import load_body_model
         from chairs_gen.models.prior import PriorConfig
 
@@ -64,11 +64,12 @@ class PriorTask:
         self.body_spec = recipe.data.body
         body = load_body_model(self.body_spec)
         self.model = PriorModel(config)
-        self.train_set = voxel_pairs(self.directory, recipe.data.train_split, body, config.resolutions, recipe.train.seed)
+        self.train_set = voxel_pairs(self.directory, recipe.data.train_split, body, config.resolutions, recipe.train.seed,
+                                     progress)
         if len(self.train_set) == 0:
             raise ChairsGenError(f"{self.directory}: the {recipe.data.train_split!r} split is empty")
         val = recipe.data.val_split
-        self.val_set = (voxel_pairs(self.directory, val, body, config.resolutions, recipe.train.seed + 1)
+        self.val_set = (voxel_pairs(self.directory, val, body, config.resolutions, recipe.train.seed + 1, progress)
                         if val and self.manifest["counts"].get(val, 0) else None)
 
     def collate(self, samples: list[dict]) -> dict:

@@ -55,9 +55,10 @@ class DiffusionTask:
         return {**self.model.describe(), "data": _data_description(self.directory, self.manifest)}
 
 
-def build_task(recipe: Recipe, data_dir: str | Path | None = None):
+def build_task(recipe: Recipe, data_dir: str | Path | None = None, progress: bool = False):
+    """The recipe's task; `progress` shows bars for long data preparation (the prior's voxel pairs)."""
     if recipe.kind == "diffusion":
         return DiffusionTask(recipe, data_dir)
     from chairs_gen.train.prior_task import PriorTask
 
-    return PriorTask(recipe, data_dir)
+    return PriorTask(recipe, data_dir, progress)
