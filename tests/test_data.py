@@ -96,3 +96,41 @@ def test_chairs_like_split_is_by_object_70_10_20():
 
     splits = [split for _, split in _objects(RECIPES["chairs-like"], 20, seed=0)]
     assert (splits.count("train"), splits.count("val"), splits.count("test")) == (14, 2, 4)
+
+
+class FixedYieldSynth:
+    """Stands in for `Synthesizer`: every program converges at its own fixed rate (no solving)."""
+
+    def __init__(self, rates: dict[str, float]):
+        self.rates = rates
+
+    def generate(self, obj, programs, n=None, seed=0):
+        from chairs_gen.body.params import BodyParams
+        from chairs_gen.interaction.synth.engine import SynthResult
+
+        names = [p.name for p in programs]
+        rng = np.random.default_rng(seed)
+        valid = torch.tensor([rng.random() < self.rates[name] for name in names])
+        b = len(names)
+        eye = torch.eye(3).expand(b, 21, 3, 3)
+        hands = torch.eye(3).expand(b, 15, 3, 3)
+        params = BodyParams(torch.zeros(b, 3), torch.eye(3).expand(b, 3, 3), eye, hands, hands, torch.zeros(b, 10))
+        return SynthResult(params, valid, torch.zeros(b), torch.zeros(b, 0), torch.zeros(b, obj.num_joints), names)
+
+
+@pytest.mark.parametrize("per_object", [40, 3000])
+def test_an_object_gets_its_whole_budget_even_a_large_one(per_object):
+    """couch-like asks 3,000 per object: far more than one batch per program per round."""
+    from chairs_gen.data.recipes import _generate_for_object
+    from chairs_gen.interaction.synth import applicable_programs
+    from chairs_gen.objects.procedural import generate_object
+
+    obj = generate_object("dining_chair", seed=0, index=0)
+    programs = applicable_programs(obj)
+    rates = {p.name: 0.8 for p in programs}
+    rates[programs[0].name] = 0.02  # one program that rarely converges: the others make up its share
+    kept = _generate_for_object(FixedYieldSynth(rates), obj, per_object, seed=0)
+    assert len(kept["program"]) == per_object
+    counts = {name: int((kept["program"] == name).sum()) for name in rates}
+    assert counts[programs[0].name] < per_object / len(programs)
+    assert min(counts[p.name] for p in programs[1:]) >= per_object // len(programs)

@@ -93,7 +93,9 @@ def _generate_for_object(synth: Synthesizer, obj, per_object: int, seed: int) ->
             need = wanted[name] - got[name]
             if need > 0:  # ask for more than needed by the yield seen so far
                 rate = got[name] / tried[name] if tried[name] else 0.7
-                batch += [by_name[name]] * min(BATCH, int(need / max(rate, 0.35)) + 2)
+                # no cap per round: a large per-object budget (couch-like's 3,000) needs several
+                # batches of one program, which the chunking below runs BATCH at a time
+                batch += [by_name[name]] * (int(need / max(rate, 0.35)) + 2)
         if not batch:
             break
         for start in range(0, len(batch), BATCH):
