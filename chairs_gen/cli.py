@@ -287,6 +287,9 @@ def cmd_evaluate(args) -> int:
         overall = values["overall"]
         print(f"{variant}: " + (", ".join(f"{k} {v:.4g}" for k, v in overall.items()) if overall["samples"]
                                 else "no sample passed the filter"))
+        if "articulated" in values:
+            print(f"{variant}, articulated objects only: "
+                  + ", ".join(f"{k} {v:.4g}" for k, v in values["articulated"].items()))
     if args.json:
         write_json(args.json, {k: v for k, v in result.items()})
         print(f"wrote {args.json}")

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # (b) The CHAIRS paper's experiment on the synthetic recipes: the same model trained on
 # chairs-like data (articulated objects, many of them) and on couch-like data (4 rigid objects,
-# the same number of interactions), compared on the chairs-like test split (per-object rows in
-# the report's results.json; the manifest marks which test objects are articulated).
+# the same number of interactions), compared on the chairs-like test split (report.md has a
+# table over all test objects and one over the articulated ones; per-object rows in results.json).
 #   bash demos/paper_experiment.sh [OUT_DIR] [OBJECTS] [PER_OBJECT] [STEPS]
 # CPU size by default (30 objects x 100 interactions, 1500 steps); the full recipe is
 # OBJECTS=60 PER_OBJECT=200 (and more steps).

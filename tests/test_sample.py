@@ -152,12 +152,23 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     for object_id, row in plain["objects"].items():
         scores = plain["scores"][object_id]
         assert row["penetration_depth_mm"] == pytest.approx(1000 * np.mean(scores["penetration_depth"]), rel=1e-6)
+    assert report["articulated_objects"] == [] and "articulated" not in plain  # the test split: one armchair
     compare_dir = tmp_path / "report"
     result = run_cli("compare", "--run", f"a={checkpoint}", f"b={checkpoint}", "--data", str(data), "--n", "2",
-                     "--variant", "plain", "--out", str(compare_dir), "--quiet")
+                     "--split", "train", "--variant", "plain", "--out", str(compare_dir), "--quiet")
     assert result.returncode == 0, result.stderr
     text = (compare_dir / "report.md").read_text()
     assert "| a |" in text and "| b |" in text and "**" in text
+    # the train split holds an office chair and a stool (articulated) and a dining chair (rigid):
+    # their own table is the sample-weighted mean of the articulated objects' rows
+    runs = __import__("json").loads((compare_dir / "results.json").read_text())
+    a = runs["a"]
+    assert a["articulated_objects"] == ["office_chair_0_002", "stool_0_005"]
+    rows = [a["variants"]["plain"]["objects"][o] for o in a["articulated_objects"]]
+    expected = sum(r["penetration_depth_mm"] * r["samples"] for r in rows) / sum(r["samples"] for r in rows)
+    assert a["variants"]["plain"]["articulated"]["penetration_depth_mm"] == pytest.approx(expected)
+    assert a["variants"]["plain"]["articulated"]["samples"] == 4
+    assert "Articulated objects only (office_chair_0_002, stool_0_005):" in text
     assert (compare_dir / "metrics_plain.png").stat().st_size > 1000 and (compare_dir / "samples.rrd").exists()
     rrd = tmp_path / "data.rrd"
     result = run_cli("data", "view", str(data), "--split", "train", "--n", "3", "--rrd", str(rrd))

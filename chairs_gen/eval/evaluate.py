@@ -104,20 +104,26 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
         filled = [r for r in rows.values() if r["samples"]]
         overall = weighted_mean(filled) if filled else {"samples": 0}
         result["variants"][variant] = {"overall": overall, "objects": rows, "scores": all_scores}
+        # the paper's question is about articulated objects: their own summary, where the split has any
+        moving = [rows[o] for o in chosen if dataset.object(o).num_joints and rows[o]["samples"]]
+        if moving:
+            result["variants"][variant]["articulated"] = weighted_mean(moving)
+    result["articulated_objects"] = [o for o in chosen if dataset.object(o).num_joints]
     if keep_samples:
         result["_samples"] = samples_kept
     return result
 
 
-def _table(runs: dict[str, dict], variant: str) -> str:
-    metrics = [m for m in HIGHER_IS_BETTER if any(m in r["variants"][variant]["overall"] for r in runs.values())]
+def _table(runs: dict[str, dict], variant: str, summary: str = "overall") -> str:
+    """One row per run of the variant's `summary` ("overall" or "articulated"), best values in bold."""
+    summaries = {name: r["variants"][variant].get(summary, {"samples": 0}) for name, r in runs.items()}
+    metrics = [m for m in HIGHER_IS_BETTER if any(m in s for s in summaries.values())]
     lines = ["| run | " + " | ".join(metrics) + " |", "|---" * (len(metrics) + 1) + "|"]
     best = {}
     for m in metrics:
-        values = [r["variants"][variant]["overall"][m] for r in runs.values() if m in r["variants"][variant]["overall"]]
+        values = [s[m] for s in summaries.values() if m in s]
         best[m] = max(values) if HIGHER_IS_BETTER[m] else min(values)
-    for name, r in runs.items():
-        overall = r["variants"][variant]["overall"]
+    for name, overall in summaries.items():
         cells = [("-" if m not in overall else f"**{overall[m]:.4g}**" if overall[m] == best[m] and len(runs) > 1
                   else f"{overall[m]:.4g}") for m in metrics]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
@@ -172,6 +178,10 @@ def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLik
             lines.append(f"- **{name}**: `{checkpoint}`")
         for variant in variants:
             lines += ["", f"## {variant}", "", _table(results, variant), ""]
+            moving = next(iter(results.values()))["articulated_objects"]
+            if moving:
+                lines += [f"Articulated objects only ({', '.join(moving)}):", "",
+                          _table(results, variant, "articulated"), ""]
             lines += [f"![{p}]({p})" for p in _plots(results, variant, tmp)]
         lines += ["", "Best values in bold. Metrics: see chairs_gen/eval/metrics.py. "
                       "Recording: samples.rrd (rows: runs; columns: objects)."]
