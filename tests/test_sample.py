@@ -106,19 +106,25 @@ def test_view_recording_opens_in_the_viewer_and_shows_the_scene(trained, tmp_pat
     rerun = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
     verify = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stderr
-    shot = tmp_path / "shot.png"
-    render = subprocess.run([rerun, "--headless", "--window-size", "1600x1000", "--screenshot-to", str(shot), str(rrd)],
-                            capture_output=True, text=True, timeout=120, cwd=tmp_path)
-    if not shot.exists():
-        pytest.skip(f"the viewer cannot render here (needs libvulkan1 + mesa-vulkan-drivers): {render.stderr[-300:]}")
     from PIL import Image
 
-    pixels = np.asarray(Image.open(shot).convert("RGB")).reshape(-1, 3).astype(int)
-
-    def share(color, tolerance=40):
-        return float((np.abs(pixels - np.array(color)).max(1) < tolerance).mean())
-
     seat, body_colors = (233, 196, 106), [(90, 200, 120), (240, 180, 60), (220, 80, 70)]
+    shot = tmp_path / "shot.png"
+    # the headless viewer takes its screenshot on its own schedule: on a loaded machine it can come
+    # before the recording is drawn (a blank view), so it gets up to three tries to show the scene
+    for _ in range(3):
+        shot.unlink(missing_ok=True)
+        render = subprocess.run([rerun, "--headless", "--window-size", "1600x1000", "--screenshot-to", str(shot),
+                                 str(rrd)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        if not shot.exists():
+            pytest.skip(f"the viewer cannot render here (needs libvulkan1 + mesa-vulkan-drivers): {render.stderr[-300:]}")
+        pixels = np.asarray(Image.open(shot).convert("RGB")).reshape(-1, 3).astype(int)
+
+        def share(color, tolerance=40):
+            return float((np.abs(pixels - np.array(color)).max(1) < tolerance).mean())
+
+        if share(seat) > 0.001:
+            break
     assert share(seat) > 0.001  # the seat, in its category colour
     assert max(share(c) for c in body_colors) > 0.005  # bodies, in a plausibility colour
 
