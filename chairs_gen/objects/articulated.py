@@ -413,16 +413,18 @@ class ArticulatedObject:
         The downward ray is moved into each seat part's own frame, so every part's mesh (and its
         cached ray intersector) serves all states at once.
         """
-        transforms = self.part_transforms(self.as_states(states)).detach().cpu().double().numpy()  # (B, P, 4, 4)
+        world_t_part = self.part_transforms(self.as_states(states)).detach().cpu().double()  # (B, P, 4, 4)
+        part_t_world = invert_rigid(world_t_part).numpy()
+        transforms = world_t_part.numpy()
         seats = [i for i, c in enumerate(self.part_categories) if c == "chair_seat"] or list(range(len(self.parts)))
         origin = np.append(self._root_placement[:2, 3].cpu().numpy(), 0.0)  # the root keeps its rest x, y
-        origin[2] = max(transforms[:, i, 2, 3].max() + self.parts[i].mesh.bounding_sphere.primitive.radius
+        # above every seat part at every state: its origin's height plus its farthest vertex
+        origin[2] = max(transforms[:, i, 2, 3].max() + np.linalg.norm(self.parts[i].mesh.vertices, axis=1).max()
                         for i in seats) + 1.0
         heights = np.full(len(transforms), -np.inf)
         for i in seats:
-            part_t_world = np.linalg.inv(transforms[:, i])
-            origins = part_t_world[:, :3, :3] @ origin + part_t_world[:, :3, 3]
-            directions = part_t_world[:, :3, :3] @ np.array([0.0, 0.0, -1.0])
+            origins = part_t_world[:, i, :3, :3] @ origin + part_t_world[:, i, :3, 3]
+            directions = part_t_world[:, i, :3, :3] @ np.array([0.0, 0.0, -1.0])
             hits, rays, _ = self.parts[i].mesh.ray.intersects_location(origins, directions)
             if len(hits):
                 z = np.einsum("nj,nj->n", transforms[rays, i, 2, :3], hits) + transforms[rays, i, 2, 3]

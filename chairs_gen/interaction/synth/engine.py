@@ -4,8 +4,8 @@ For B (object state, program) pairs at once:
 1. start from the program's template pose with random variation, a random body shape, the trunk
    leaning as the program (or the backrest) says, the pelvis over the seat;
 2. optimise translation, root rotation (6D residual) and body pose (axis-angle) with Adam (each
-   sample's gradient norm clipped) through the body model on a fixed vertex subset: contact terms (vertex groups to object part categories,
-   by the object's per-part SDF), no penetration, anatomical joint limits, closeness to the
+   sample's gradient norm clipped) through the body model on a fixed vertex subset: contact terms
+   (vertex groups to object part categories, by the object's per-part SDF), no penetration, anatomical joint limits, closeness to the
    template (naturalness), the pelvis over the seat (balance), the trunk along the backrest for
    programs that lean on it, and optional pulls (resting feet to the floor, or to the foot ring
    on a seat higher than 58 cm);
