@@ -68,7 +68,8 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     truth = _ground_truth(dataset, body)
     chosen = sorted(truth) if objects is None else [o for o in objects if o in truth]
     result = {"checkpoint": str(checkpoint), "data": str(data), "split": split, "n": n, "seed": seed, "body": body_spec,
-              "objects": chosen, "variants": {}}
+              "objects": chosen, "articulated_objects": [o for o in chosen if dataset.object(o).num_joints],
+              "variants": {}}
     samples_kept = {}
     for variant in variants:
         rows, all_scores = {}, {}
@@ -105,10 +106,9 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
         overall = weighted_mean(filled) if filled else {"samples": 0}
         result["variants"][variant] = {"overall": overall, "objects": rows, "scores": all_scores}
         # the paper's question is about articulated objects: their own summary, where the split has any
-        moving = [rows[o] for o in chosen if dataset.object(o).num_joints and rows[o]["samples"]]
+        moving = [rows[o] for o in result["articulated_objects"] if rows[o]["samples"]]
         if moving:
             result["variants"][variant]["articulated"] = weighted_mean(moving)
-    result["articulated_objects"] = [o for o in chosen if dataset.object(o).num_joints]
     if keep_samples:
         result["_samples"] = samples_kept
     return result
