@@ -35,8 +35,9 @@ def test_contact_is_the_gap_and_penetration_zero_above_the_object(open_body, set
     top = stool.bounds()[1, 2]
     params = standing_at(open_body, float(top) + 0.10)  # feet 10 cm above the stool's highest point
     objective = InteractionObjective(open_body, tokenizer, stool, stool.default_state[None])
-    penetration, contact = objective.terms(tokenizer.encode(params))
-    assert float(penetration) == 0.0
+    terms = objective.terms(tokenizer.encode(params))
+    penetration, contact = terms["penetration"], terms["contact"]
+    assert float(penetration) == 0.0 and float(terms["object_inside"]) == 0.0
     # the soft minimum is within a few temperatures (1 cm) of the true minimum, 10 cm
     assert 0.06 < float(contact) < 0.105
 
@@ -76,3 +77,55 @@ def test_guided_sampling_lowers_penetration(open_body, setup):
     plain, guided = run(None), run(PhysicsGuidance(objective, scale=2e4, clip=0.1))
     assert (objective(plain) > 1e-2).all()
     assert (objective(guided) < 0.5 * objective(plain)).all()
+
+
+def test_a_thin_seat_through_the_thighs_is_seen_by_the_body_spheres(open_body):
+    """A lounge chair's 2.5 cm seat slab through a seated body's thighs: few body vertices are
+    inside it (the body-side term hardly sees it), its points are inside the body's spheres, and
+    descending the objective lifts the body."""
+    from conftest import posed_category_meshes, sitting_params
+
+    chair = generate_object("lounge_chair", seed=0, index=39)
+    (seat,) = posed_category_meshes(chair, chair.default_state, "chair_seat")
+    low, high = seat.bounds[:, 2]
+    assert high - low < 0.03  # the thin seat this test is about
+    seated = sitting_params(open_body, chair)
+    with torch.no_grad():
+        joints = open_body(seated).joints[0]
+    thigh = (joints[[1, 2]] + joints[[4, 5]]).mean(0) / 2  # the middle of both thigh bones
+    seated.transl[:, 2] -= float(thigh[2]) - 0.01 - (low + high) / 2  # thigh axes 1 cm above the slab's middle
+    tokenizer = BodyTokenizer()
+    x = tokenizer.encode(seated)
+    state = chair.default_state[None]
+    objective = InteractionObjective(open_body, tokenizer, chair, state, w_contact=0.0)
+    blind = InteractionObjective(open_body, tokenizer, chair, state, w_contact=0.0, w_object_inside=0.0)
+    terms = objective.terms(x)
+    assert float(terms["object_inside"]) > 1.0  # metres, summed over the slab's points in the thighs
+    assert float(terms["penetration"]) < 0.2 * float(terms["object_inside"])
+    up = seated.map(lambda t: t.clone())
+    up.transl[:, 2] += 0.01
+    lift = tokenizer.encode(up) - x  # the token direction of lifting the body by 1 cm
+    gradient = lambda o: PhysicsGuidance(o, scale=1.0, clip=1e9).gradient(x)
+    assert float((gradient(objective) * lift).sum()) < 0  # descending the objective lifts the body
+    assert float((gradient(objective) * lift).sum()) < 5 * float((gradient(blind) * lift).sum())
+
+
+def test_body_spheres_lie_inside_the_body(open_body):
+    """Points inside the spheres are inside the mesh (winding number), at rest and seated."""
+    from conftest import sitting_params
+    from chairs_gen.body.spheres import fit_body_spheres
+    from chairs_gen.interaction.body_surface import body_surfaces
+
+    spheres = fit_body_spheres(open_body)
+    assert (spheres.radii > 0.02).float().mean() > 0.7  # most bones carry real volume
+    g = torch.Generator().manual_seed(0)
+    chair = generate_object("armchair", seed=0, index=0)
+    for params in (BodyParams.identity(1), sitting_params(open_body, chair)):
+        with torch.no_grad():
+            out = open_body(params)
+        centres, radii = spheres.centres(out.joints)[0], spheres.radii.flatten()
+        keep = radii > 0
+        direction = torch.nn.functional.normalize(torch.randn(keep.sum(), 20, 3, generator=g), dim=-1)
+        inner = centres[keep, None] + direction * radii[keep, None, None] * torch.rand(keep.sum(), 20, 1, generator=g)
+        inside = body_surfaces(open_body.faces, "cpu").depth_inside(out.vertices, inner.reshape(1, -1, 3)) > 0
+        assert float(inside.float().mean()) > 0.99
