@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -234,3 +235,113 @@ def test_short_training_scores_real_pairs_lower_than_perturbed(cached_pairs):
     real, perturbed = scores()
     assert real.mean() < perturbed.mean() - 0.5 * config.margin
     assert auroc(real, perturbed) > 0.8
+
+
+# ----------------------------------------------------------------------------- training augmentation
+def box_surface(centre, half, count: int = 20000, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Oriented samples (1, N, 3) on an axis-aligned box's faces, with outward normals."""
+    g = torch.Generator().manual_seed(seed)
+    axis = torch.randint(0, 3, (count,), generator=g)
+    sign = torch.where(torch.rand(count, generator=g) < 0.5, -1.0, 1.0)
+    local = (torch.rand(count, 3, generator=g) * 2 - 1)
+    local[torch.arange(count), axis] = sign
+    normals = torch.zeros(count, 3)
+    normals[torch.arange(count), axis] = sign
+    return (torch.tensor(centre) + local * torch.tensor(half))[None], normals[None]
+
+
+def test_mirroring_a_grid_equals_voxelising_the_mirrored_geometry():
+    """The mirror augmentation is exact: flipping the grid's Y axis is the occupancy of the
+    geometry reflected across the XZ plane (the cube is centred on the pelvis)."""
+    from chairs_gen.body.voxels import surface_occupancy
+
+    points, normals = box_surface((0.1, 0.23, -0.3), (0.3, 0.17, 0.1))
+    reflect = torch.tensor([1.0, -1.0, 1.0])
+    frame = torch.eye(4)[None]
+    for resolution in (32, 16, 8):
+        grid = surface_occupancy(points, normals, frame, resolution)
+        mirrored = surface_occupancy(points * reflect, normals * reflect, frame, resolution)
+        assert grid.sum() > 0 and not torch.equal(grid, mirrored)  # the box is off the plane
+        assert torch.equal(grid.flip(-2), mirrored)
+
+
+def test_displacement_moves_each_voxel_by_the_rigid_transform():
+    """A voxel's content lands where the transform sends its centre: yaw about +Z counter-clockwise,
+    then the shift; whole-voxel shifts are exact translations with empty voxels coming in."""
+    from chairs_gen.data.voxel_pairs import displace_occupancy
+
+    r, cell = 32, 2.0 / 32
+    centre = lambda i: (i + 0.5) * cell - 1.0
+    grid = torch.zeros(1, 1, r, r, r)
+    i, j, k = 22, 16, 10  # x = +0.40625, y = +0.03125
+    grid[0, 0, i, j, k] = 1
+    quarter = displace_occupancy(grid, torch.tensor([math.pi / 2]), torch.tensor([[0.25, 0.0]]))
+    moved = torch.nonzero(quarter[0, 0]).tolist()
+    # (x, y) -> (-y, x) + (0.25, 0): the voxel centre at (-0.03125 + 0.25, 0.40625)
+    expected = [round((c + 1.0) / cell - 0.5) for c in (-centre(j) + 0.25, centre(i), centre(k))]
+    assert moved == [expected]
+    assert torch.equal(displace_occupancy(grid, torch.zeros(1), torch.zeros(1, 2)), grid)
+    random = (torch.rand(2, 1, r, r, r, generator=torch.Generator().manual_seed(0)) < 0.2).float()
+    shifted = displace_occupancy(random, torch.zeros(2), torch.tensor([[3 * cell, 0.0], [0.0, -2 * cell]]))
+    assert torch.equal(shifted[0, :, 3:], random[0, :, :-3]) and shifted[0, :, :3].sum() == 0
+    assert torch.equal(shifted[1, :, :, :-2], random[1, :, :, 2:]) and shifted[1, :, :, -2:].sum() == 0
+
+
+def test_displaced_grid_agrees_with_revoxelising_the_moved_object():
+    """A fresh negative (the real grid resampled) is close to voxelising the moved object anew."""
+    from chairs_gen.body.voxels import surface_occupancy
+    from chairs_gen.data.voxel_pairs import displace_occupancy
+    from chairs_gen.geometry import rotation_z, transform_points, transform_vectors
+    from chairs_gen.objects.procedural import generate_object
+
+    obj = generate_object("armchair", 0, 0)
+    surface = obj.surface_points(obj.default_state, 30000, seed=0)
+    frame = torch.eye(4, dtype=surface.points.dtype)[None]
+    frame[0, 2, 3] = 0.45  # a pelvis above the seat
+    yaw, shift = 0.6, (0.12, -0.2)
+    moved = rotation_z(torch.tensor(yaw, dtype=frame.dtype)).clone()
+    moved[:2, 3] = torch.tensor(shift, dtype=frame.dtype)
+    moved = frame[0] @ moved @ torch.linalg.inv(frame[0])  # the move is about the pelvis's vertical
+    grid = surface_occupancy(surface.points, surface.normals, frame, 32).float()[:, None]
+    revoxelised = surface_occupancy(transform_points(moved, surface.points), transform_vectors(moved, surface.normals),
+                                    frame, 32).float()[:, None]
+    resampled = displace_occupancy(grid, torch.tensor([yaw]), torch.tensor([shift]))
+    iou = float((resampled * revoxelised).sum() / ((resampled + revoxelised) > 0).sum())
+    assert resampled.sum() > 100 and iou > 0.7
+    assert float((grid * revoxelised).sum() / ((grid + revoxelised) > 0).sum()) < 0.3  # it did move
+
+
+def test_augmentation_applies_in_training_only_and_follows_the_draws():
+    from chairs_gen.data.voxel_pairs import augment_pairs, augmentation_draws
+    from chairs_gen.train.prior_task import PriorModel
+
+    objects, human = random_grids(TINY, 6, seed=3)
+    perturbed, _ = random_grids(TINY, 6, seed=4)
+    draws = augmentation_draws(6, torch.Generator().manual_seed(0), mirror=True, fresh_negatives=0.5)
+    again = augmentation_draws(6, torch.Generator().manual_seed(0), mirror=True, fresh_negatives=0.5)
+    assert all(torch.equal(draws[k], again[k]) for k in draws)
+    draws["mirror"] = torch.tensor([True, False, True, False, False, False])
+    draws["fresh"] = torch.tensor([False, False, True, True, False, False])
+    o, p, h = augment_pairs(objects, perturbed, human, draws)
+    assert torch.equal(o[0], objects[0].flip(-2)) and torch.equal(o[1], objects[1])
+    assert all(torch.equal(a[0], b[0].flip(-2)) and torch.equal(a[4], b[4]) for a, b in zip(h, human))
+    assert torch.equal(p[1], perturbed[1]) and not torch.equal(p[3], perturbed[3]) and torch.equal(p[4], perturbed[4])
+    # none: the fraction follows the setting; no mirror when mirroring is off
+    many = augmentation_draws(4000, torch.Generator().manual_seed(1), mirror=False, fresh_negatives=0.25)
+    assert not many["mirror"].any() and abs(float(many["fresh"].float().mean()) - 0.25) < 0.03
+    distance = many["shift"].norm(dim=-1)
+    assert distance.min() >= 0.10 - 1e-6 and distance.max() <= 0.30 + 1e-6
+    turned = many["yaw"] != 0
+    assert abs(float(turned.float().mean()) - 0.5) < 0.03
+    assert many["yaw"][turned].abs().min() >= math.radians(20) - 1e-6 and many["yaw"].abs().max() <= math.radians(60) + 1e-6
+
+    model = PriorModel(TINY)
+    batch = {"object": objects, "perturbed": perturbed, "human": human}
+    model.eval()
+    assert model(batch, draws)[1] == model(batch, {})[1]  # evaluation ignores the draws
+    model.train()
+    torch.manual_seed(0)
+    augmented = model(batch, draws)[1]
+    torch.manual_seed(0)
+    by_hand = model({"object": o, "perturbed": p, "human": h}, {})[1]
+    assert augmented == by_hand

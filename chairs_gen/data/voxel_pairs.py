@@ -18,6 +18,17 @@ ranges keep every negative clearly off (a tiny perturbation is a plausible pair,
 
 Voxelising costs tens of ms per pair at 64^3, so `precompute(path)` writes every pair once as bit
 arrays (`np.packbits`) in a compressed `.npz` (no pickle, written atomically) and serves from it.
+
+Cached pairs are fixed: each has one negative. In training, `augment_pairs` adds what a cache
+cannot (the prior otherwise learns its few dozen training objects and their negatives by heart):
+
+- a mirror image of the whole pair across the body's sagittal plane (the grid's Y axis; exact at
+  every resolution, the cube being centred on the pelvis): a mirrored person on a mirrored chair
+  is as plausible as the original;
+- fresh negatives: the real object's grid moved by a new random displacement from the same
+  ranges (yaw about the grid's vertical axis, then the horizontal translation), resampled at the
+  voxel centres. Unlike the cached negatives these rotate about the pelvis, not the seat centre,
+  and keep the articulation state.
 """
 
 from __future__ import annotations
@@ -30,11 +41,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch.utils.data import Dataset
 
 from chairs_gen.body.model import BodyModel
 from chairs_gen.body.params import BodyParams
-from chairs_gen.body.voxels import surface_occupancy, voxelize
+from chairs_gen.body.voxels import CUBE_SIZE, surface_occupancy, voxelize
 from chairs_gen.data.prepared import PreparedDataset
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.files import atomic_path, load_npz
@@ -51,6 +63,17 @@ class Perturbation:
     yaw_degrees: tuple[float, float] = (20.0, 60.0)  # about the vertical through the seat
     yaw_probability: float = 0.5
     state_probability: float = 0.5  # a new uniform articulation state (articulated objects only)
+
+    def draw_displacements(self, batch: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """(yaw (B,) radians, shift (B, 2) metres) of `batch` fresh negatives (no state change)."""
+        u = torch.rand(batch, 5, generator=generator, dtype=torch.float64)
+        low, high = self.translation
+        distance = low + (high - low) * u[:, 0]
+        direction = 2 * math.pi * u[:, 1]
+        shift = torch.stack([distance * torch.cos(direction), distance * torch.sin(direction)], -1)
+        low, high = (math.radians(a) for a in self.yaw_degrees)
+        yaw = (low + (high - low) * u[:, 2]) * torch.where(u[:, 3] < 0.5, -1.0, 1.0) * (u[:, 4] < self.yaw_probability)
+        return yaw.float(), shift.float()
 
 
 class VoxelPairs(Dataset):
@@ -172,3 +195,43 @@ class VoxelPairs(Dataset):
                 np.savez_compressed(f, **arrays)
         self.cache = arrays
         return self
+
+
+# ---------------------------------------------------------------------- training augmentation
+def displace_occupancy(grids: torch.Tensor, yaw: torch.Tensor, shift: torch.Tensor, size: float = CUBE_SIZE) -> torch.Tensor:
+    """Occupancy grids (B, 1, R, R, R) in (x, y, z) index order, their content turned by `yaw` (B,)
+    about the grid's vertical axis and then moved by `shift` (B, 2) metres horizontally, resampled
+    at the voxel centres (nearest voxel); what comes in from outside the cube is empty."""
+    cos, sin, zero, one = torch.cos(yaw), torch.sin(yaw), torch.zeros_like(yaw), torch.ones_like(yaw)
+    inverse_rotation = torch.stack([torch.stack([cos, sin, zero], -1), torch.stack([-sin, cos, zero], -1),
+                                    torch.stack([zero, zero, one], -1)], -2)  # R^T: output q reads R^T (q - t)
+    t = torch.cat([shift, zero[:, None]], -1) / (size / 2)  # affine_grid's units: half the cube
+    theta = torch.cat([inverse_rotation, -(inverse_rotation @ t[..., None])], -1)
+    # affine_grid orders coordinates (W, H, D), i.e. (z, y, x) for our (B, 1, X, Y, Z) grids
+    order = [2, 1, 0]
+    theta = theta[:, order][:, :, order + [3]].to(grids.dtype)
+    sampling = F.affine_grid(theta, list(grids.shape), align_corners=False)
+    return F.grid_sample(grids, sampling, mode="nearest", padding_mode="zeros", align_corners=False)
+
+
+def augmentation_draws(batch: int, generator: torch.Generator, mirror: bool, fresh_negatives: float,
+                       perturbation: Perturbation = Perturbation()) -> dict[str, torch.Tensor]:
+    """A training step's random choices per pair: `mirror` (B,) and `fresh` (B,) bool (with
+    probability 1/2 and `fresh_negatives`), and each fresh negative's `yaw` (B,) and `shift` (B, 2)."""
+    u = torch.rand(batch, 2, generator=generator)
+    yaw, shift = perturbation.draw_displacements(batch, generator)
+    return {"mirror": (u[:, 0] < 0.5) & mirror, "fresh": u[:, 1] < fresh_negatives, "yaw": yaw, "shift": shift}
+
+
+def augment_pairs(objects: torch.Tensor, perturbed: torch.Tensor, human: list[torch.Tensor],
+                  draws: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, list[torch.Tensor]]:
+    """A batch of pairs with `augmentation_draws` applied: fresh negatives where `fresh`, then
+    every grid of the pairs where `mirror` mirrored across the body's sagittal plane (y -> -y)."""
+    fresh = draws["fresh"].view(-1, 1, 1, 1, 1)
+    if fresh.any():
+        perturbed = torch.where(fresh, displace_occupancy(objects, draws["yaw"], draws["shift"]), perturbed)
+    mirror = draws["mirror"].view(-1, 1, 1, 1, 1)
+    if mirror.any():
+        flip = lambda grid: torch.where(mirror, grid.flip(-2), grid)
+        objects, perturbed, human = flip(objects), flip(perturbed), [flip(h) for h in human]
+    return objects, perturbed, human

@@ -56,12 +56,15 @@ class PriorConfig:
     mlp_width: int = 128  # hidden width of the encoder's mu/log-variance MLP
     human_code: int = 32  # size of the decoder's code of the coarsest human grid
     w_recon: float = 1.0
-    w_kl: float = 1e-2
+    w_kl: float = 0.1  # with margin 2: AUROC 0.86, against 0.83 with 0.01 and 1 (1,050 steps, default data)
     w_penetration: float = 10.0  # the term is a mean over all voxels, ~1 % of which are human
     w_contrastive: float = 1.0
-    margin: float = 1.0  # in latent units (the KL term keeps real means at about unit scale)
+    margin: float = 2.0  # in latent units (the KL term keeps real means at about unit scale)
     contrastive: bool = True  # False: the ablation without the contrastive term
     balanced_recon: bool = True  # occupied and empty voxels contribute half each to the BCE
+    # training augmentation (`data.voxel_pairs.augment_pairs`): mirrored pairs, fresh negatives
+    mirror: bool = True
+    fresh_negatives: float = 0.5  # the fraction of negatives displaced anew each step
 
     def __post_init__(self):
         self.resolutions, self.channels = tuple(self.resolutions), tuple(self.channels)

@@ -18,7 +18,9 @@ from chairs_gen.train.tasks import _data_description
 
 
 class PriorModel(nn.Module):
-    """`InteractionPrior` with the training interface: forward(batch, draws) -> (loss, metrics)."""
+    """`InteractionPrior` with the training interface: forward(batch, draws) -> (loss, metrics).
+    In training mode the draws augment the batch (mirrored pairs, fresh negatives); evaluation
+    (validation) sees the cached pairs as they are."""
 
     def __init__(self, config):
         from chairs_gen.models.prior import InteractionPrior
@@ -28,9 +30,13 @@ class PriorModel(nn.Module):
         self.prior = InteractionPrior(config)
 
     def forward(self, batch: dict, draws: dict):
+        from chairs_gen.data.voxel_pairs import augment_pairs
         from chairs_gen.models.prior import prior_loss
 
-        loss, metrics = prior_loss(self.prior, batch["object"], list(batch["human"]), batch["perturbed"], self.config)
+        objects, perturbed, human = batch["object"], batch["perturbed"], list(batch["human"])
+        if self.training and draws:
+            objects, perturbed, human = augment_pairs(objects, perturbed, human, draws)
+        loss, metrics = prior_loss(self.prior, objects, human, perturbed, self.config)
         return loss, {k: v for k, v in metrics.items() if k != "loss"}
 
 
@@ -79,7 +85,10 @@ class PriorTask:
                 "object_id": [s["object_id"] for s in samples]}
 
     def draws(self, batch_size: int, generator: torch.Generator) -> dict:
-        return {}
+        from chairs_gen.data.voxel_pairs import augmentation_draws
+
+        config = self.model.config
+        return augmentation_draws(batch_size, generator, config.mirror, config.fresh_negatives)
 
     def describe(self) -> dict:
         return {"config": self.model.config.to_dict(), "body": self.body_spec,
