@@ -278,7 +278,10 @@ def cmd_evaluate(args) -> int:
 
     from chairs_gen.eval.evaluate import evaluate
     from chairs_gen.files import write_json
+    from chairs_gen.train.checkpoint import read_config
 
+    if read_config(args.checkpoint).get("kind") == "prior":
+        return _evaluate_prior(args)
     bar = tqdm(desc="evaluate", unit="set", disable=args.quiet)
     result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
                       prior=args.prior, seed=args.seed, progress=lambda _: bar.update())
@@ -292,6 +295,23 @@ def cmd_evaluate(args) -> int:
                   + ", ".join(f"{k} {v:.4g}" for k, v in values["articulated"].items()))
     if args.json:
         write_json(args.json, {k: v for k, v in result.items()})
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _evaluate_prior(args) -> int:
+    """An interaction prior's checkpoint: how well its score separates the split's real pairs from
+    perturbed ones (AUROC), the paper's evaluation of the prior."""
+    from chairs_gen.eval.prior import NEGATIVES_SEED, evaluate_prior
+    from chairs_gen.files import write_json
+
+    if args.prior:
+        raise ChairsGenError("--prior goes with a diffusion --checkpoint; this checkpoint is itself a prior")
+    result = evaluate_prior(args.checkpoint, args.data, args.split, seed=NEGATIVES_SEED + args.seed, progress=not args.quiet)
+    print(f"prior on the {result['split']} split: {result['pairs']} pairs, AUROC {result['auroc']:.3f}, "
+          f"mean score real {result['score_real']:.3f}, perturbed {result['score_perturbed']:.3f}")
+    if args.json:
+        write_json(args.json, {"checkpoint": str(args.checkpoint), "data": str(args.data), **result})
         print(f"wrote {args.json}")
     return 0
 
@@ -574,11 +594,13 @@ def build_parser() -> argparse.ArgumentParser:
     dview.add_argument("--rrd", required=True)
     _body_argument(dview)
     dview.set_defaults(func=cmd_data_view)
-    evaluate = commands.add_parser("evaluate", help="measure a diffusion checkpoint on a prepared split",
-                                   description="Sample a checkpoint on every object of a split and report "
-                                               "penetration, contact, plausible rate, diversity (APD), coverage "
-                                               "and precision, with and without guidance and filter.")
-    evaluate.add_argument("--checkpoint", required=True)
+    evaluate = commands.add_parser("evaluate", help="measure a diffusion model or an interaction prior on a prepared split",
+                                   description="A diffusion checkpoint: sample it on every object of a split and "
+                                               "report penetration, contact, plausible rate, diversity (APD), "
+                                               "coverage and precision, with and without guidance and filter. An "
+                                               "interaction-prior checkpoint: the AUROC of its score on the split's "
+                                               "real pairs against perturbed ones.")
+    evaluate.add_argument("--checkpoint", required=True, help="a diffusion or an interaction-prior checkpoint folder")
     evaluate.add_argument("--data", required=True, help="prepared dataset folder")
     evaluate.add_argument("--split", default="test", choices=["train", "val", "test"])
     evaluate.add_argument("--n", type=_positive_int, default=32, help="samples per object")

@@ -145,6 +145,28 @@ def test_metrics_against_known_sets():
     assert coverage(samples, truth) == pytest.approx(0.5, abs=1e-6)  # half the real poses are 1 m from any sample
 
 
+def test_the_datas_own_coverage_and_means_over_objects():
+    import torch
+
+    from chairs_gen.eval.metrics import data_coverage, weighted_mean
+
+    base = torch.randn(22, 3)
+    # two real poses 1 m apart: whichever one is drawn, it covers the other at 1 m
+    pair = torch.stack([base, base + torch.tensor([0.0, 1.0, 0.0])])
+    assert data_coverage(pair, 1) == pytest.approx(1.0, abs=1e-6)
+    # a line of poses 1 m apart: drawing all but one leaves one pose, 1 m from a drawn neighbour
+    line = torch.stack([base + torch.tensor([float(i), 0.0, 0.0]) for i in range(5)])
+    assert data_coverage(line, 4) == pytest.approx(1.0, abs=1e-6)
+    # fewer poses drawn leave more uncovered: expected 2 m for one pose (the mean of 2.5, 1.75, 1.5, 1.75, 2.5), 1.37 m for two
+    assert data_coverage(line, 1, draws=400) == pytest.approx(2.0, abs=0.1)
+    assert data_coverage(line, 2, draws=400) == pytest.approx(1.367, abs=0.1)
+    with pytest.raises(ValueError):
+        data_coverage(line, 5)
+    # a metric one object lacks is averaged over the objects that have it, weighted by samples
+    rows = [{"samples": 2, "apd_m": 1.0, "data_coverage_m": 0.5}, {"samples": 6, "apd_m": 3.0}]
+    assert weighted_mean(rows) == {"samples": 8, "apd_m": 2.5, "data_coverage_m": 0.5}
+
+
 def test_evaluate_compare_and_data_view(trained, tmp_path):
     data, checkpoint = trained
     out = tmp_path / "eval.json"

@@ -156,6 +156,16 @@ def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
     result = evaluate_prior(tmp_path / "prior" / "checkpoint", tiny, "test")
     assert result["pairs"] == 24 and 0.0 <= result["auroc"] <= 1.0
     assert result["score_real"] > 0 and result["score_perturbed"] > 0
+    # the command line measures a prior checkpoint the same way, with the same negatives
+    out = tmp_path / "prior.json"
+    cli = run_cli("evaluate", "--checkpoint", str(tmp_path / "prior" / "checkpoint"), "--data", str(tiny),
+                  "--json", str(out), "--quiet")
+    assert cli.returncode == 0, cli.stderr
+    assert f"AUROC {result['auroc']:.3f}" in cli.stdout
+    assert json.loads(out.read_text())["score_real"] == pytest.approx(result["score_real"])
+    cli = run_cli("evaluate", "--checkpoint", str(tmp_path / "prior" / "checkpoint"), "--data", str(tiny),
+                  "--prior", str(tmp_path / "prior" / "checkpoint"))
+    assert cli.returncode == 2 and "itself a prior" in cli.stderr and "Traceback" not in cli.stderr
     run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "d", progress=False,
                  overrides={"train.steps": 2, "train.validate": False})
     with pytest.raises(ChairsGenError, match="not an interaction prior"):

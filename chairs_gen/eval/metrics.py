@@ -12,6 +12,10 @@ score (||mu||). Per set of samples of one object:
 - coverage: for each ground-truth pose of the object, the MPJPE (mean per-joint position error
   over the 22 body joints, canonical frame, m) to its closest sample, averaged over ground truth;
 - precision: for each sample, the MPJPE to its closest ground-truth pose, averaged over samples.
+
+Coverage depends on the number of samples: next to it stands the coverage the object's own data
+reaches with as many of its poses (drawn at random, measured against the rest), the best a
+sampler of the data's distribution can expect from that many draws.
 """
 
 from __future__ import annotations
@@ -41,6 +45,20 @@ def coverage(samples: torch.Tensor, ground_truth: torch.Tensor) -> float:
     return float(pairwise_mpjpe(ground_truth, samples).min(1).values.mean())
 
 
+def data_coverage(ground_truth: torch.Tensor, n: int, draws: int = 8, seed: int = 0) -> float:
+    """The coverage of the other ground-truth poses by `n` of them drawn at random, averaged over
+    `draws` draws (the data must hold more than `n` poses)."""
+    count = len(ground_truth)
+    if not 0 < n < count:
+        raise ValueError(f"data_coverage: {n} of {count} poses leaves none to cover")
+    generator = torch.Generator().manual_seed(seed)
+    values = []
+    for _ in range(draws):
+        order = torch.randperm(count, generator=generator)
+        values.append(coverage(ground_truth[order[:n]], ground_truth[order[n:]]))
+    return float(np.mean(values))
+
+
 def precision(samples: torch.Tensor, ground_truth: torch.Tensor) -> float:
     return float(pairwise_mpjpe(samples, ground_truth).min(1).values.mean())
 
@@ -65,13 +83,19 @@ def summarise(scores: dict[str, np.ndarray], joints: torch.Tensor, ground_truth:
         "coverage_m": coverage(joints[:, :BODY_JOINTS], ground_truth[:, :BODY_JOINTS]),
         "precision_m": precision(joints[:, :BODY_JOINTS], ground_truth[:, :BODY_JOINTS]),
     }
+    if len(ground_truth) > len(joints):
+        out["data_coverage_m"] = data_coverage(ground_truth[:, :BODY_JOINTS], len(joints))
     if "prior_score" in scores:
         out["prior_score"] = float(np.mean(scores["prior_score"]))
     return out
 
 
 def weighted_mean(rows: list[dict[str, float]]) -> dict[str, float]:
-    """Per-object rows averaged, weighted by their sample counts."""
-    total = sum(r["samples"] for r in rows)
-    keys = [k for k in rows[0] if k != "samples"]
-    return {"samples": total, **{k: sum(r[k] * r["samples"] for r in rows if k in r) / total for k in keys}}
+    """Per-object rows averaged, weighted by their sample counts; a metric some rows lack (the data's
+    coverage where an object has too few poses) is averaged over the rows that have it."""
+    keys = dict.fromkeys(k for r in rows for k in r if k != "samples")
+    out = {"samples": sum(r["samples"] for r in rows)}
+    for k in keys:
+        having = [r for r in rows if k in r]
+        out[k] = sum(r[k] * r["samples"] for r in having) / sum(r["samples"] for r in having)
+    return out

@@ -12,6 +12,9 @@ import torch
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.models.prior import InteractionPrior, auroc
 
+# the negatives' seed, one no training run draws with (training perturbs with the run's own seed)
+NEGATIVES_SEED = 1234
+
 
 @torch.no_grad()
 def prior_scores(prior: InteractionPrior, pairs, batch_size: int = 32) -> tuple[torch.Tensor, torch.Tensor]:
@@ -26,7 +29,7 @@ def prior_scores(prior: InteractionPrior, pairs, batch_size: int = 32) -> tuple[
 
 
 def evaluate_prior(checkpoint: str | os.PathLike, data: str | os.PathLike, split: str = "test",
-                   body: str | None = None, seed: int = 1234, progress: bool = False) -> dict:
+                   body: str | None = None, seed: int = NEGATIVES_SEED, progress: bool = False) -> dict:
     """AUROC and mean scores of the prior at `checkpoint` on the `split` of the prepared `data`;
     the negatives are drawn with their own seed (not those seen in training). `progress` shows
     the voxelising of the split's pairs."""
