@@ -16,6 +16,7 @@ skin moves and other shapes are thinner; centres outside the mesh get radius 0.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import torch
@@ -46,8 +47,10 @@ class BodySpheres:
                            self.radii.to(device=device, dtype=dtype))
 
 
+@functools.lru_cache(maxsize=8)  # one fit (~0.2 s) per body: the sampler builds a guidance objective per call
 def fit_body_spheres(body: BodyModel, per_bone: int = 12, shrink: float = 1.0) -> BodySpheres:
-    """The spheres of `body` at its rest pose and mean shape (see the module docstring)."""
+    """The spheres of `body` at its rest pose and mean shape (see the module docstring); shared
+    between callers, so treat them as read-only."""
     from chairs_gen.interaction.body_surface import body_surfaces
 
     dtype, device = body.v_template.dtype, body.v_template.device

@@ -50,14 +50,15 @@ class InteractionObjective:
         self.states = states
         self.w_penetration, self.w_contact, self.w_object_inside = w_penetration, w_contact, w_object_inside
         self.vertex_ids, self.contact_mask = guidance_vertices(body)
-        self.spheres = fit_body_spheres(body) if w_object_inside > 0 else None
-        # the object's surface at its state(s), for the object-inside-the-body term
-        self.object_points = obj.surface_points(obj.as_states(states), object_points, seed=0).points
+        self.spheres, self.object_points = None, None
+        if w_object_inside > 0:  # the body's spheres and the object's surface at its state(s)
+            self.spheres = fit_body_spheres(body)
+            self.object_points = obj.surface_points(obj.as_states(states), object_points, seed=0).points
 
     def terms(self, x: Tensor) -> dict[str, Tensor]:
         """Per-sample terms (B,), metres: `penetration` (depths of the subset vertices inside the
         object, summed), `object_inside` (depths of the object's surface points inside the body's
-        bone capsules, summed; 0 without capsules) and `contact`."""
+        bone spheres, summed; 0 when its weight is 0) and `contact`."""
         params = self.tokenizer.decode(x.float())
         out = self.body(params, vertex_ids=self.vertex_ids.to(x.device))
         vertices = out.vertices
