@@ -129,3 +129,19 @@ def test_body_spheres_lie_inside_the_body(open_body):
         inner = centres[keep, None] + direction * radii[keep, None, None] * torch.rand(keep.sum(), 20, 1, generator=g)
         inside = body_surfaces(open_body.faces, "cpu").depth_inside(out.vertices, inner.reshape(1, -1, 3)) > 0
         assert float(inside.float().mean()) > 0.99
+
+
+def test_sphere_depth_is_the_deepest_sphere_and_its_gradient():
+    """Two spheres on one bone, points at known places: the depth is the largest `radius - distance`
+    (0 outside), and its gradient moves the joints along the point-to-centre direction."""
+    from chairs_gen.body.spheres import BodySpheres, sphere_depth
+
+    spheres = BodySpheres(torch.tensor([[0, 1]]), torch.tensor([0.25, 0.75]), torch.tensor([[0.2, 0.1]]))
+    joints = torch.tensor([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]], requires_grad=True)  # centres x = 0.25, 0.75
+    points = torch.tensor([[[0.25, 0.05, 0.0], [0.75, 0.0, 0.08], [0.5, 0.5, 0.0]]])
+    depth = sphere_depth(points, joints, spheres)
+    # 0.2 - 0.05 in the first sphere; 0.1 - 0.08 in the second; the third is outside both
+    assert torch.allclose(depth, torch.tensor([[0.15, 0.02, 0.0]]), atol=1e-5)
+    (gradient,) = torch.autograd.grad(depth[0, 0], joints)
+    # depth = r - |p - c|, c = 0.75 j0 + 0.25 j1: d/dc = (p - c) / |p - c| = +y, shared 3:1 by the joints
+    assert torch.allclose(gradient[0], torch.tensor([[0.0, 0.75, 0.0], [0.0, 0.25, 0.0]]), atol=1e-4)

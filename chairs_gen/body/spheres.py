@@ -71,5 +71,11 @@ def sphere_depth(points: torch.Tensor, joints: torch.Tensor, spheres: BodySphere
     """(B, N) depth of points (B, N, 3) inside the spheres of posed skeletons `joints` (B, >=22, 3):
     the largest `radius - distance to the centre` over spheres, 0 outside every sphere."""
     spheres = spheres.to(points.device, points.dtype)
-    depth = spheres.radii.flatten() - torch.cdist(points, spheres.centres(joints))  # (B, N, S * K)
-    return depth.amax(-1).clamp(min=0)
+    centres, radii = spheres.centres(joints), spheres.radii.flatten()  # (B, S * K, 3), (S * K,)
+    # Pick each point's deepest sphere without autograd, then differentiate through that pair only:
+    # the same gradient as an amax over all spheres, without its (B, N, S * K) backward (~5x the cost).
+    with torch.no_grad():
+        deepest = (radii - torch.cdist(points, centres)).argmax(-1)  # (B, N)
+    centre = centres.gather(1, deepest[..., None].expand(-1, -1, 3))
+    distance = ((points - centre).square().sum(-1) + 1e-12).sqrt()  # the epsilon keeps a zero distance's gradient finite
+    return (radii[deepest] - distance).clamp(min=0)
