@@ -52,7 +52,10 @@ def test_the_gradient_pushes_a_sunk_body_out(open_body, setup):
     guidance = PhysicsGuidance(objective, scale=1.0, clip=1.0)
     grad = guidance.gradient(x)
     assert grad.abs().sum() > 0 and torch.isfinite(grad).all()
-    after = objective(x - 0.05 * grad / grad.norm())
+    # a descent direction: a small step along it lowers the objective (the objective is not smooth
+    # at the scale of centimetres: a 5 cm step can overshoot the thin seat, depending on the
+    # seat's surface samples)
+    after = objective(x - 0.005 * grad / grad.norm())
     assert float(after) < float(before)
 
 
