@@ -282,6 +282,8 @@ def cmd_evaluate(args) -> int:
 
     if read_config(args.checkpoint).get("kind") == "prior":
         return _evaluate_prior(args)
+    if args.plausible_negatives:
+        raise ChairsGenError("--plausible-negatives measures an interaction prior; this checkpoint is a diffusion model")
     bar = tqdm(desc="evaluate", unit="set", disable=args.quiet)
     result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
                       prior=args.prior, seed=args.seed, progress=lambda _: bar.update())
@@ -307,9 +309,20 @@ def _evaluate_prior(args) -> int:
 
     if args.prior:
         raise ChairsGenError("--prior goes with a diffusion --checkpoint; this checkpoint is itself a prior")
-    result = evaluate_prior(args.checkpoint, args.data, args.split, seed=NEGATIVES_SEED + args.seed, progress=not args.quiet)
+    result = evaluate_prior(args.checkpoint, args.data, args.split, seed=NEGATIVES_SEED + args.seed,
+                            progress=not args.quiet, plausible_negatives=args.plausible_negatives)
     print(f"prior on the {result['split']} split: {result['pairs']} pairs, AUROC {result['auroc']:.3f}, "
           f"mean score real {result['score_real']:.3f}, perturbed {result['score_perturbed']:.3f}")
+    if args.plausible_negatives:
+        def against(value):
+            return "-" if value is None else f"{value:.3f}"
+
+        print("object | pairs | AUROC | negatives still plausible | AUROC against the implausible ones | "
+              "against the plausible ones")
+        for name, row in [*result["objects"].items(), ("all", result)]:
+            print(f"{name} | {row['pairs']} | {row['auroc']:.3f} | {row['negatives_plausible']:.1%} | "
+                  f"{against(row['auroc_implausible_negatives'])} | {against(row['auroc_plausible_negatives'])}")
+        print(f"(real pairs passing the same criterion: {result['real_plausible']:.1%})")
     if args.json:
         write_json(args.json, {"checkpoint": str(args.checkpoint), "data": str(args.data), **result})
         print(f"wrote {args.json}")
@@ -608,6 +621,9 @@ def build_parser() -> argparse.ArgumentParser:
                           choices=["plain", "guided", "filtered", "guided+filtered"])
     evaluate.add_argument("--prior", help="interaction prior checkpoint (adds the prior score; the filter ranks by it)")
     evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--plausible-negatives", action="store_true",
+                          help="a prior: also score every perturbed pair like a sample and report how many still "
+                               "pass the plausibility criterion, and the AUROC without them (minutes)")
     evaluate.add_argument("--json", help="write every number (per object and overall) to this JSON file")
     _quiet_argument(evaluate)
     evaluate.set_defaults(func=cmd_evaluate)

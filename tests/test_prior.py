@@ -175,6 +175,24 @@ def test_real_objects_fill_the_seat_under_the_pelvis_more_than_perturbed(cached_
     assert overlap("perturbed").mean() > 5 * max(overlap("object").mean(), 1)
 
 
+def test_negative_plausibility_follows_the_perturbation(pairs_dataset, open_body):
+    from chairs_gen.data.voxel_pairs import Perturbation, VoxelPairs
+    from chairs_gen.eval.prior import negative_plausibility
+
+    # no displacement and no new state: every negative is its real pair, scored the same way
+    still = Perturbation(translation=(0.0, 0.0), yaw_probability=0.0, state_probability=0.0)
+    real_ok, negative_ok = negative_plausibility(VoxelPairs(pairs_dataset, open_body, PAIR_RESOLUTIONS,
+                                                            perturbation=still), open_body, batch_size=5)
+    assert real_ok.mean() > 0.5  # people resting on the seat surface pass the plausibility criterion
+    np.testing.assert_array_equal(negative_ok, real_ok)
+    # the object moved 3 m away: nothing is within 2 cm of the body, no negative is plausible
+    far = Perturbation(translation=(3.0, 3.5))
+    real_far, negative_far = negative_plausibility(VoxelPairs(pairs_dataset, open_body, PAIR_RESOLUTIONS,
+                                                              perturbation=far), open_body)
+    np.testing.assert_array_equal(real_far, real_ok)
+    assert not negative_far.any()
+
+
 def test_pairs_are_deterministic_per_index_and_seed(cached_pairs, pairs_dataset, open_body):
     from chairs_gen.data.voxel_pairs import VoxelPairs
 

@@ -163,6 +163,14 @@ def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
     assert cli.returncode == 0, cli.stderr
     assert f"AUROC {result['auroc']:.3f}" in cli.stdout
     assert json.loads(out.read_text())["score_real"] == pytest.approx(result["score_real"])
+    # one test object: its own AUROC is the split's
+    assert list(result["objects"].values()) == [{"pairs": 24, "auroc": pytest.approx(result["auroc"])}]
+    cli = run_cli("evaluate", "--checkpoint", str(tmp_path / "prior" / "checkpoint"), "--data", str(tiny),
+                  "--plausible-negatives", "--json", str(out), "--quiet")
+    assert cli.returncode == 0, cli.stderr
+    measured = json.loads(out.read_text())
+    assert 0.0 <= measured["negatives_plausible"] <= 1.0 and 0.0 <= measured["real_plausible"] <= 1.0
+    assert f"all | 24 | {result['auroc']:.3f} | {measured['negatives_plausible']:.1%}" in cli.stdout
     cli = run_cli("evaluate", "--checkpoint", str(tmp_path / "prior" / "checkpoint"), "--data", str(tiny),
                   "--prior", str(tmp_path / "prior" / "checkpoint"))
     assert cli.returncode == 2 and "itself a prior" in cli.stderr and "Traceback" not in cli.stderr
@@ -170,3 +178,6 @@ def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
                  overrides={"train.steps": 2, "train.validate": False})
     with pytest.raises(ChairsGenError, match="not an interaction prior"):
         evaluate_prior(tmp_path / "d" / "checkpoint", tiny)
+    cli = run_cli("evaluate", "--checkpoint", str(tmp_path / "d" / "checkpoint"), "--data", str(tiny),
+                  "--plausible-negatives")
+    assert cli.returncode == 2 and "measures an interaction prior" in cli.stderr and "Traceback" not in cli.stderr

@@ -1,12 +1,19 @@
 """How well the interaction prior tells real human-object pairs from perturbed ones: the AUROC of
 its score `||mu||` (higher = less plausible) over a split's voxel pairs, held-out objects for the
-test split. The CHAIRS paper's evaluation of the prior, and its ablation (no contrastive term)."""
+test split. The CHAIRS paper's evaluation of the prior, and its ablation (no contrastive term).
+
+A perturbed object is not always an implausible pair: a backless stool or a long sofa seat moved
+by 10-30 cm can still carry the person without penetrating them. `negative_plausibility` scores
+every negative like a sample (`interaction.measures`) and applies the plausible-rate criterion
+(`eval.metrics.plausible`), so that the AUROC can be read against the negatives that a
+plausibility check also tells from real pairs and against those it cannot."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from chairs_gen.errors import ChairsGenError
@@ -28,11 +35,49 @@ def prior_scores(prior: InteractionPrior, pairs, batch_size: int = 32) -> tuple[
     return torch.cat(real), torch.cat(fake)
 
 
+@torch.no_grad()
+def negative_plausibility(pairs, body, batch_size: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """(real, negative) bool (N,) per item of `pairs` (a VoxelPairs): whether the real pair and
+    whether its perturbed pair pass the plausible-rate criterion (both penetrations and the contact
+    value under 2 cm). The negative is scored as the body moved by the inverse of the object's
+    perturbation against the object at the perturbed state: the same relative placement."""
+    from chairs_gen.eval.metrics import plausible
+    from chairs_gen.geometry import invert_rigid, transform_points
+    from chairs_gen.interaction.measures import score_interactions
+
+    dataset = pairs.dataset
+    params = dataset.body_params()
+    by_object: dict[str, list[int]] = {}
+    for index, (object_id, _) in enumerate(dataset.rows):
+        by_object.setdefault(object_id, []).append(index)
+    real_ok = np.zeros(len(dataset), dtype=bool)
+    negative_ok = np.zeros(len(dataset), dtype=bool)
+    for object_id, indices in by_object.items():
+        obj = dataset.object(object_id)
+        for start in range(0, len(indices), batch_size):
+            batch = indices[start:start + batch_size]
+            rows = torch.tensor(batch)
+            vertices = body(params.map(lambda t: t[rows])).vertices
+            states = torch.stack([dataset[i]["joint_values"][:obj.num_joints] for i in batch]).to(obj.dtype)
+            moved, perturbed_states = [], []
+            for k, index in enumerate(batch):
+                transform, new_state = pairs.perturbation_of(index, obj)
+                moved.append(transform_points(invert_rigid(transform[None].to(vertices.dtype)), vertices[k:k + 1])[0])
+                perturbed_states.append(states[k] if new_state is None else new_state.to(obj.dtype))
+            real_ok[batch] = plausible(score_interactions(vertices, body.faces, obj, states).as_dict())
+            negative_ok[batch] = plausible(score_interactions(torch.stack(moved), body.faces, obj,
+                                                              torch.stack(perturbed_states)).as_dict())
+    return real_ok, negative_ok
+
+
 def evaluate_prior(checkpoint: str | os.PathLike, data: str | os.PathLike, split: str = "test",
-                   body: str | None = None, seed: int = NEGATIVES_SEED, progress: bool = False) -> dict:
-    """AUROC and mean scores of the prior at `checkpoint` on the `split` of the prepared `data`;
-    the negatives are drawn with their own seed (not those seen in training). `progress` shows
-    the voxelising of the split's pairs."""
+                   body: str | None = None, seed: int = NEGATIVES_SEED, progress: bool = False,
+                   plausible_negatives: bool = False) -> dict:
+    """AUROC and mean scores of the prior at `checkpoint` on the `split` of the prepared `data`,
+    overall and per object; the negatives are drawn with their own seed (not those seen in
+    training). `plausible_negatives` adds the fraction of negatives (and of real pairs) that pass
+    the plausible-rate criterion and the AUROC against the others and against them (minutes:
+    every pair is scored twice on the full mesh). `progress` shows the voxelising of the pairs."""
     from chairs_gen.body.load import load_body_model
     from chairs_gen.train.checkpoint import load_model, read_config
     from chairs_gen.train.prior_task import voxel_pairs
@@ -41,9 +86,31 @@ def evaluate_prior(checkpoint: str | os.PathLike, data: str | os.PathLike, split
     if kind != "prior":
         raise ChairsGenError(f"{checkpoint}: a {kind} checkpoint, not an interaction prior")
     body_spec = body or read_config(checkpoint)["model"].get("body", "open")
-    pairs = voxel_pairs(Path(data), split, load_body_model(body_spec), prior.config.resolutions, seed, progress)
+    body_model = load_body_model(body_spec)
+    pairs = voxel_pairs(Path(data), split, body_model, prior.config.resolutions, seed, progress)
     if len(pairs) == 0:
         raise ChairsGenError(f"{data}: the {split!r} split is empty")
     real, fake = prior_scores(prior, pairs)
-    return {"split": split, "pairs": len(pairs), "auroc": auroc(real, fake),
-            "score_real": float(real.mean()), "score_perturbed": float(fake.mean())}
+    object_ids = np.array([object_id for object_id, _ in pairs.dataset.rows])
+    result = {"split": split, "pairs": len(pairs), "auroc": auroc(real, fake),
+              "score_real": float(real.mean()), "score_perturbed": float(fake.mean()), "objects": {}}
+    for object_id in sorted(set(object_ids)):
+        mine = torch.from_numpy(object_ids == object_id)
+        result["objects"][object_id] = {"pairs": int(mine.sum()), "auroc": auroc(real[mine], fake[mine])}
+    if plausible_negatives:
+        real_ok, negative_ok = negative_plausibility(pairs, body_model)
+        result.update(_split_by_plausibility(real, fake, real_ok, negative_ok))
+        for object_id, row in result["objects"].items():
+            mine = object_ids == object_id
+            row.update(_split_by_plausibility(real[torch.from_numpy(mine)], fake[torch.from_numpy(mine)],
+                                              real_ok[mine], negative_ok[mine]))
+    return result
+
+
+def _split_by_plausibility(real: torch.Tensor, fake: torch.Tensor, real_ok: np.ndarray, negative_ok: np.ndarray) -> dict:
+    """The plausible fractions and the AUROC against the implausible / the plausible negatives
+    (None where there are none)."""
+    plausible = torch.from_numpy(negative_ok)
+    return {"real_plausible": float(real_ok.mean()), "negatives_plausible": float(negative_ok.mean()),
+            "auroc_implausible_negatives": auroc(real, fake[~plausible]) if (~plausible).any() else None,
+            "auroc_plausible_negatives": auroc(real, fake[plausible]) if plausible.any() else None}
