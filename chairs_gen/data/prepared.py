@@ -102,6 +102,18 @@ class PreparedDataset(Dataset):
     def __len__(self) -> int:
         return len(self.rows)
 
+    def indices_by_object(self) -> dict[str, list[int]]:
+        """The split's sample indices grouped by object id, in row order."""
+        groups: dict[str, list[int]] = {}
+        for index, (object_id, _) in enumerate(self.rows):
+            groups.setdefault(object_id, []).append(index)
+        return groups
+
+    def joint_values(self, index: int) -> torch.Tensor:
+        """The articulation state of sample `index` ((J,) as stored), without building the sample."""
+        object_id, row = self.rows[index]
+        return torch.as_tensor(self.shards[object_id]["joint_values"][row], dtype=torch.float32)
+
     @lru_cache(maxsize=None)
     def object(self, object_id: str):
         return load_object(self.directory / "objects" / object_id)

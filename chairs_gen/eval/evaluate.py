@@ -30,17 +30,13 @@ HIGHER_IS_BETTER = {"penetration_depth_mm": False, "body_penetration_mm": False,
 
 def _ground_truth(dataset: PreparedDataset, body) -> dict[str, dict]:
     """Per object: its rows' bodies (joints) and states."""
-    by_object: dict[str, list[int]] = {}
-    for index, (object_id, _) in enumerate(dataset.rows):
-        by_object.setdefault(object_id, []).append(index)
     params = dataset.body_params()
     out = {}
-    for object_id, indices in by_object.items():
+    for object_id, indices in dataset.indices_by_object().items():
         rows = torch.tensor(indices)
         with torch.no_grad():
             joints = body(params.map(lambda t: t[rows])).joints
-        data = dataset.shards[object_id]
-        states = torch.as_tensor(np.stack([data["joint_values"][dataset.rows[i][1]] for i in indices]))
+        states = torch.stack([dataset.joint_values(i) for i in indices])
         out[object_id] = {"joints": joints, "states": states}
     return out
 

@@ -47,18 +47,15 @@ def negative_plausibility(pairs, body, batch_size: int = 64) -> tuple[np.ndarray
 
     dataset = pairs.dataset
     params = dataset.body_params()
-    by_object: dict[str, list[int]] = {}
-    for index, (object_id, _) in enumerate(dataset.rows):
-        by_object.setdefault(object_id, []).append(index)
     real_ok = np.zeros(len(dataset), dtype=bool)
     negative_ok = np.zeros(len(dataset), dtype=bool)
-    for object_id, indices in by_object.items():
+    for object_id, indices in dataset.indices_by_object().items():
         obj = dataset.object(object_id)
         for start in range(0, len(indices), batch_size):
             batch = indices[start:start + batch_size]
             rows = torch.tensor(batch)
             vertices = body(params.map(lambda t: t[rows])).vertices
-            states = torch.stack([dataset[i]["joint_values"][:obj.num_joints] for i in batch]).to(obj.dtype)
+            states = torch.stack([dataset.joint_values(i)[:obj.num_joints] for i in batch]).to(obj.dtype)
             moved, perturbed_states = [], []
             for k, index in enumerate(batch):
                 transform, new_state = pairs.perturbation_of(index, obj)
@@ -91,19 +88,16 @@ def evaluate_prior(checkpoint: str | os.PathLike, data: str | os.PathLike, split
     if len(pairs) == 0:
         raise ChairsGenError(f"{data}: the {split!r} split is empty")
     real, fake = prior_scores(prior, pairs)
-    object_ids = np.array([object_id for object_id, _ in pairs.dataset.rows])
     result = {"split": split, "pairs": len(pairs), "auroc": auroc(real, fake),
               "score_real": float(real.mean()), "score_perturbed": float(fake.mean()), "objects": {}}
-    for object_id in sorted(set(object_ids)):
-        mine = torch.from_numpy(object_ids == object_id)
-        result["objects"][object_id] = {"pairs": int(mine.sum()), "auroc": auroc(real[mine], fake[mine])}
     if plausible_negatives:
         real_ok, negative_ok = negative_plausibility(pairs, body_model)
         result.update(_split_by_plausibility(real, fake, real_ok, negative_ok))
-        for object_id, row in result["objects"].items():
-            mine = object_ids == object_id
-            row.update(_split_by_plausibility(real[torch.from_numpy(mine)], fake[torch.from_numpy(mine)],
-                                              real_ok[mine], negative_ok[mine]))
+    for object_id, indices in sorted(pairs.dataset.indices_by_object().items()):
+        row = {"pairs": len(indices), "auroc": auroc(real[indices], fake[indices])}
+        if plausible_negatives:
+            row.update(_split_by_plausibility(real[indices], fake[indices], real_ok[indices], negative_ok[indices]))
+        result["objects"][object_id] = row
     return result
 
 
