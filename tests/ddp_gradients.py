@@ -13,19 +13,22 @@ from chairs_gen.train.loop import Trainer
 from chairs_gen.train.tasks import build_task
 
 
-def main(recipe_path: str, data: str, out: str, global_batch: int) -> None:
+def main(recipe_path: str, data: str, out: str, global_batch: int, encoder_norm: str) -> None:
     world = init_world("cpu")
     torch.set_num_threads(1)
-    recipe = load_recipe(recipe_path, {"train.batch_size": global_batch // world.size})
+    recipe = load_recipe(recipe_path, {"train.batch_size": global_batch // world.size, "model.encoder.norm": encoder_norm})
     torch.manual_seed(recipe.train.seed)
     trainer = Trainer(recipe, build_task(recipe, data), out, world, progress=False)
     batch, draws = trainer.global_batch_at(3)
     loss, _ = trainer.backward(batch, draws)
     if world.main:
         grads = {name: p.grad.detach().clone() for name, p in trainer.model.named_parameters() if p.grad is not None}
+        # Batch norm's running statistics must follow the global batch too (eval mode uses them).
+        grads.update({f"buffer.{name}": b.detach().clone() for name, b in trainer.model.named_buffers()
+                      if "running" in name})
         save_file(grads, out)
     close_world(world)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]))
+    main(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5])

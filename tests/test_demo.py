@@ -40,3 +40,24 @@ def test_demo_writes_a_recording_and_a_summary(tmp_path):
     tables = {line.split(" - ")[1] for line in chunks.splitlines()
               if " - /score_table" in line and "TextDocument:text" in line}
     assert tables == {"/score_table"}
+
+
+def test_the_shipped_model_sits_higher_on_a_higher_seat():
+    """The denoiser must see the object: its sampled pelvis height follows the seat height. (A
+    model whose object tokens were nearly constant sampled the same height, 0.63 m, on a 0.47 m
+    stool and a 0.68 m bar stool.)"""
+    from chairs_gen.objects.procedural import generate_object
+    from chairs_gen.sampling import SampleSettings, load_sampling_models, sample_interactions
+
+    models = load_sampling_models(use_prior=False)
+    heights = {}
+    for family, index in (("stool", 0), ("bar_stool", 1)):
+        obj = generate_object(family, seed=0, index=index)
+        settings = SampleSettings(n=32, guidance=False, filter=False, seed=0)
+        samples = sample_interactions(models.model, models.body, obj, obj.state({}), settings,
+                                      num_points=models.num_points)
+        heights[family] = (obj.metadata["dimensions"]["seat_height"], float(samples.params.transl[:, 2].mean()))
+    (low_seat, low_pelvis), (high_seat, high_pelvis) = heights["stool"], heights["bar_stool"]
+    assert high_seat - low_seat > 0.15
+    # The mean over 32 samples has a standard error of about 1.5 cm.
+    assert high_pelvis - low_pelvis > 0.3 * (high_seat - low_seat)

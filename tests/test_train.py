@@ -110,20 +110,32 @@ def test_bad_recipes_are_one_line_errors(tiny, tmp_path):
     assert result.returncode == 2 and "a diffusion recipe, not prior" in result.stderr
 
 
-def test_two_ddp_processes_give_the_gradient_of_one(tiny, tmp_path):
+@pytest.mark.parametrize("encoder_norm, port", [("batch", 29533), ("layer", 29534)])
+def test_two_ddp_processes_give_the_gradient_of_one(tiny, tmp_path, encoder_norm, port):
     script = str(ROOT / "tests" / "ddp_gradients.py")
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    single = subprocess.run([sys.executable, script, str(SMOKE), str(tiny), str(tmp_path / "one.safetensors"), "8"],
-                            capture_output=True, text=True, env=env)
+    single = subprocess.run([sys.executable, script, str(SMOKE), str(tiny), str(tmp_path / "one.safetensors"), "8",
+                             encoder_norm], capture_output=True, text=True, env=env)
     assert single.returncode == 0, single.stderr
-    double = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29533",
-                             script, str(SMOKE), str(tiny), str(tmp_path / "two.safetensors"), "8"],
+    double = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", f"--master_port={port}",
+                             script, str(SMOKE), str(tiny), str(tmp_path / "two.safetensors"), "8", encoder_norm],
                             capture_output=True, text=True, env=env)
     assert double.returncode == 0, double.stderr[-2000:]
     one, two = load_file(str(tmp_path / "one.safetensors")), load_file(str(tmp_path / "two.safetensors"))
     assert one.keys() == two.keys() and len(one) > 20
+    assert any("running_var" in name for name in one) == (encoder_norm == "batch")
     for name in one:
         torch.testing.assert_close(two[name], one[name], rtol=1e-4, atol=1e-6, msg=name)
+
+
+def test_overrides_reach_nested_tables():
+    from chairs_gen.train.config import load_recipe
+
+    recipe = load_recipe(ROOT / "training" / "diffusion.toml", {"model.encoder.norm": "layer", "train.steps": 7})
+    assert recipe.model["encoder"]["norm"] == "layer" and recipe.train.steps == 7
+    assert recipe.model["encoder"]["radii"] == load_recipe(ROOT / "training" / "diffusion.toml").model["encoder"]["radii"]
+    with pytest.raises(ChairsGenError, match="--set model.steps.x: steps is a value, not a table"):
+        load_recipe(ROOT / "training" / "diffusion.toml", {"model.steps.x": 1})
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "training").glob("*.toml")), ids=lambda p: p.name)

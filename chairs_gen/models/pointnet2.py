@@ -15,6 +15,10 @@ centre, so `tokens` do not change when the whole input is translated, `centres` 
 `global_feature` (whose last level sees the centres' absolute coordinates, as PointNet++'s
 group-all level does) does change. (In training, batch norm's batch statistics remove whatever
 all clouds of a batch share, so a shift of the whole batch is not seen; a shift of one cloud is.)
+
+Norm: batch norm, over the global batch when DDP runs several processes (`GlobalBatchNorm`).
+Layer norm is an option, but with it the tokens came out nearly constant and the denoiser ignored
+the object (layer norm + ReLU + max pool leave a large common offset); see docs/results.md.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
 import torch
+import torch.distributed as dist
 import torch.nn.functional as F
 from torch import nn
 
@@ -134,6 +139,46 @@ def group_points(features: torch.Tensor, indices: torch.Tensor) -> torch.Tensor:
 # ---------------------------------------------------------------------------------- layers
 
 
+class _SumOverProcesses(torch.autograd.Function):
+    """all_reduce(SUM) with its gradient: the gradient of a sum over processes is the sum over
+    processes of each one's gradient."""
+
+    @staticmethod
+    def forward(ctx, tensor: torch.Tensor) -> torch.Tensor:
+        tensor = tensor.clone()
+        dist.all_reduce(tensor)
+        return tensor
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        return _SumOverProcesses.apply(grad.contiguous())
+
+
+class GlobalBatchNorm(nn.BatchNorm1d):
+    """Batch norm whose training statistics are those of the global batch when several processes
+    train (DDP): per-channel sums are all-reduced, differentiably, so two processes normalise and
+    differentiate exactly as one process does on their union. torch's SyncBatchNorm does the same
+    but only on GPUs; this one also runs on gloo. One process, or eval mode: plain BatchNorm1d."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not (self.training and dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1):
+            return super().forward(x)
+        # Two passes (mean, then the mean squared deviation) keep the variance as accurate as
+        # BatchNorm1d's own, so the one- and two-process results agree to float rounding.
+        count_and_sum = _SumOverProcesses.apply(torch.cat([x.new_full((1,), x.shape[0]), x.sum(0)]))
+        count = count_and_sum[0]
+        mean = count_and_sum[1:] / count
+        var = _SumOverProcesses.apply((x - mean).square().sum(0)) / count
+        if self.track_running_stats:
+            with torch.no_grad():
+                self.num_batches_tracked += 1
+                momentum = (1.0 / float(self.num_batches_tracked)) if self.momentum is None else self.momentum
+                self.running_mean.lerp_(mean.detach(), momentum)
+                self.running_var.lerp_(var.detach() * count / (count - 1).clamp(min=1), momentum)
+        x = (x - mean) * torch.rsqrt(var + self.eps)
+        return x * self.weight + self.bias if self.affine else x
+
+
 class SharedMLP(nn.Module):
     """The same Linear -> norm -> ReLU stack applied to every point (channels last)."""
 
@@ -146,7 +191,7 @@ class SharedMLP(nn.Module):
         for width in widths:
             # No bias: the norm that follows has its own shift.
             layers += [nn.Linear(in_features, width, bias=False),
-                       nn.BatchNorm1d(width) if norm == "batch" else nn.LayerNorm(width),
+                       GlobalBatchNorm(width) if norm == "batch" else nn.LayerNorm(width),
                        nn.ReLU(inplace=True)]
             in_features = width
         self.layers = nn.ModuleList(layers)

@@ -34,7 +34,7 @@ NONE_LABEL = "none"  # interaction index 0
 class PoseDiffusionConfig:
     network: str = "pose_denoiser"
     tokenizer: dict = field(default_factory=dict)  # TokenizerConfig fields (layout, hands)
-    encoder: dict = field(default_factory=lambda: {"norm": "layer"})  # PointNet2Config fields
+    encoder: dict = field(default_factory=dict)  # PointNet2Config fields
     denoiser: dict = field(default_factory=dict)  # DenoiserConfig / SceneDiffuserConfig size fields
     schedule: str = "linear"  # SceneDiffuser's default: 100 steps, betas 1e-4..1e-2
     steps: int = 100

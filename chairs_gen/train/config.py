@@ -76,8 +76,13 @@ def load_recipe(path: str | os.PathLike, overrides: dict[str, Any] | None = None
     except tomllib.TOMLDecodeError as exc:
         raise ChairsGenError(f"{path}: malformed TOML ({exc})") from None
     for dotted, value in (overrides or {}).items():
-        table, _, key = dotted.partition(".")
-        raw.setdefault(table, {})[key] = value
+        *tables, key = dotted.split(".")
+        target = raw
+        for table in tables:  # "model.encoder.norm" reaches into [model.encoder]
+            target = target.setdefault(table, {})
+            if not isinstance(target, dict):
+                raise ChairsGenError(f"--set {dotted}: {table} is a value, not a table")
+        target[key] = value
     return recipe_from_dict(raw, str(path))
 
 
