@@ -163,8 +163,10 @@ class GlobalBatchNorm(nn.BatchNorm1d):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not (self.training and dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1):
             return super().forward(x)
-        # Two passes (mean, then the mean squared deviation) keep the variance as accurate as
-        # BatchNorm1d's own, so the one- and two-process results agree to float rounding.
+        # Statistics in float32 whatever autocast made x. Two passes (mean, then the mean squared
+        # deviation) keep the variance as accurate as BatchNorm1d's own, so the one- and
+        # two-process results agree to float rounding.
+        dtype, x = x.dtype, x.float()
         count_and_sum = _SumOverProcesses.apply(torch.cat([x.new_full((1,), x.shape[0]), x.sum(0)]))
         count = count_and_sum[0]
         mean = count_and_sum[1:] / count
@@ -176,7 +178,7 @@ class GlobalBatchNorm(nn.BatchNorm1d):
                 self.running_mean.lerp_(mean.detach(), momentum)
                 self.running_var.lerp_(var.detach() * count / (count - 1).clamp(min=1), momentum)
         x = (x - mean) * torch.rsqrt(var + self.eps)
-        return x * self.weight + self.bias if self.affine else x
+        return (x * self.weight + self.bias if self.affine else x).to(dtype)
 
 
 class SharedMLP(nn.Module):
