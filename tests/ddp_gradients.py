@@ -1,6 +1,6 @@
 """Gradients of one global batch, computed by the training loop on however many processes run
 this script (`torchrun --nproc_per_node=2 tests/ddp_gradients.py ...` or plain python); rank 0
-writes them. Used by test_train.py to compare 2 processes with 1."""
+writes them, with the batch norms' running statistics. Used by test_train.py to compare 2 processes with 1."""
 
 import sys
 
@@ -22,11 +22,11 @@ def main(recipe_path: str, data: str, out: str, global_batch: int, encoder_norm:
     batch, draws = trainer.global_batch_at(3)
     loss, _ = trainer.backward(batch, draws)
     if world.main:
-        grads = {name: p.grad.detach().clone() for name, p in trainer.model.named_parameters() if p.grad is not None}
+        tensors = {name: p.grad.detach().clone() for name, p in trainer.model.named_parameters() if p.grad is not None}
         # Batch norm's running statistics must follow the global batch too (eval mode uses them).
-        grads.update({f"buffer.{name}": b.detach().clone() for name, b in trainer.model.named_buffers()
-                      if "running" in name})
-        save_file(grads, out)
+        tensors.update({f"buffer.{name}": b.detach().clone() for name, b in trainer.model.named_buffers()
+                        if "running" in name})
+        save_file(tensors, out)
     close_world(world)
 
 

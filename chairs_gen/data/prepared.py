@@ -138,7 +138,7 @@ class PreparedDataset(Dataset):
         object_id, row = self.rows[index]
         data = self.shards[object_id]
         obj = self.object(object_id)
-        state = torch.as_tensor(data["joint_values"][row], dtype=torch.float32)
+        state = self.joint_values(index)
         points, normals, labels = self.surface(object_id, tuple(data["joint_values"][row].tolist()))
         j = obj.num_joints
         joint_values = torch.zeros(MAX_JOINTS)

@@ -55,14 +55,15 @@ def negative_plausibility(pairs, body, batch_size: int = 64) -> tuple[np.ndarray
             batch = indices[start:start + batch_size]
             rows = torch.tensor(batch)
             vertices = body(params.map(lambda t: t[rows])).vertices
-            states = torch.stack([dataset.joint_values(i)[:obj.num_joints] for i in batch]).to(obj.dtype)
-            moved, perturbed_states = [], []
+            states = torch.stack([dataset.joint_values(i) for i in batch]).to(obj.dtype)
+            transforms, perturbed_states = [], []
             for k, index in enumerate(batch):
                 transform, new_state = pairs.perturbation_of(index, obj)
-                moved.append(transform_points(invert_rigid(transform[None].to(vertices.dtype)), vertices[k:k + 1])[0])
+                transforms.append(transform)
                 perturbed_states.append(states[k] if new_state is None else new_state.to(obj.dtype))
+            moved = transform_points(invert_rigid(torch.stack(transforms).to(vertices.dtype)), vertices)
             real_ok[batch] = plausible(score_interactions(vertices, body.faces, obj, states).as_dict())
-            negative_ok[batch] = plausible(score_interactions(torch.stack(moved), body.faces, obj,
+            negative_ok[batch] = plausible(score_interactions(moved, body.faces, obj,
                                                               torch.stack(perturbed_states)).as_dict())
     return real_ok, negative_ok
 
