@@ -4,7 +4,8 @@ one object (DDIM-20, DDPM-100, with physics guidance), prior scoring of 32 candi
     python benchmarks/models.py [--repeats 3] [--threads 2]
 
 Targets (2-core CPU): DDIM-20 < 1 s, DDPM-100 < 5 s, guided < 3x unguided, prior scoring < 0.3 s.
-Models are freshly initialised (speed does not depend on the weights).
+Models are freshly initialised (speed does not depend on the weights), except the shipped prior
+(a two-member ensemble), timed as it scores in the filter.
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ def main() -> None:
     from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, PhysicsGuidance
     from chairs_gen.models.guidance import InteractionObjective
     from chairs_gen.models.prior import InteractionPrior, PriorConfig
+    from chairs_gen.sampling import default_model_dir
+    from chairs_gen.train.checkpoint import load_model
     from chairs_gen.train.config import load_recipe
     from chairs_gen.train.distributed import World
     from chairs_gen.train.loop import Trainer
@@ -81,11 +84,12 @@ def main() -> None:
                                                 guidance=PhysicsGuidance(objective, scale=1e3)),
                            args.repeats, warmup=1)
             row(f"sample 32, DDIM-20 + physics guidance ({guided / ddim:.1f}x)", guided, "< 3x")
-    for name, config in (("default", PriorConfig()), ("paper size", PriorConfig.paper())):
-        prior = InteractionPrior(config).eval()
-        top = config.resolutions[0]
+    shipped = load_model(default_model_dir("prior"))[1]  # the shipped prior: an ensemble of two defaults
+    for name, prior in (("default", InteractionPrior(PriorConfig()).eval()), ("shipped ensemble", shipped),
+                        ("paper size", InteractionPrior(PriorConfig.paper()).eval())):
+        top = prior.resolutions[0]
         objects = (torch.rand(32, 1, top, top, top) < 0.05).float()
-        humans = [(torch.rand(32, 1, r, r, r) < 0.05).float() for r in config.resolutions]
+        humans = [(torch.rand(32, 1, r, r, r) < 0.05).float() for r in prior.resolutions]
         with torch.no_grad():
             ms = timed(lambda: prior.score(objects, humans), args.repeats, warmup=1)
         row(f"prior score 32 candidates, {name} ({top}^3)", ms, "< 300")

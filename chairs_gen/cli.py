@@ -404,6 +404,14 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_ensemble(args) -> int:
+    from chairs_gen.train.checkpoint import save_prior_ensemble
+
+    out = save_prior_ensemble(args.members, args.out)
+    print(f"{out}: an interaction prior scoring with the mean of {len(args.members)} members")
+    return 0
+
+
 def _toml_value(text: str):
     import tomllib
 
@@ -658,6 +666,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override recipe values, e.g. train.steps=200 train.batch_size=16")
     _quiet_argument(train)
     train.set_defaults(func=cmd_train)
+    ensemble = commands.add_parser("ensemble", help="combine interaction priors trained from different seeds into one",
+                                   description="Write one interaction-prior checkpoint that scores with the mean of "
+                                               "its members' scores (priors trained with the same recipe and body, "
+                                               "e.g. different train.seed). Use it as --prior or --checkpoint.")
+    ensemble.add_argument("members", nargs="+", metavar="PRIOR", help="interaction-prior checkpoint folders (two or more)")
+    ensemble.add_argument("--out", required=True, help="the ensemble's checkpoint folder")
+    ensemble.set_defaults(func=cmd_ensemble)
     return parser
 
 

@@ -102,7 +102,7 @@ def condition_batch(obj: ArticulatedObject, state: torch.Tensor, num_points: int
 def prior_scores(prior, body: BodyModel, vertices: torch.Tensor, joints: torch.Tensor, params: BodyParams,
                  obj: ArticulatedObject, state: torch.Tensor, chunk: int = 32) -> torch.Tensor:
     """The interaction prior's ||mu|| for each body (lower = more plausible)."""
-    resolutions = prior.config.resolutions
+    resolutions = prior.resolutions
     surface = obj.surface_points(state[None], 30000, seed=0)
     scores = []
     for start in range(0, len(vertices), chunk):
@@ -228,7 +228,7 @@ class SamplingModels:
     num_points: int
     body: BodyModel
     checkpoint: Path
-    prior: object | None = None  # InteractionPrior
+    prior: object | None = None  # InteractionPrior or PriorEnsemble
     prior_dir: Path | None = None
 
 

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from conftest import sitting_params
-from chairs_gen.models.prior import (InteractionPrior, PriorConfig, auroc, contrastive_loss, kl_divergence,
-                                     penetration_loss, prior_loss)
+from conftest import run_cli, sitting_params
+from chairs_gen.models.prior import (InteractionPrior, PriorConfig, PriorEnsemble, auroc, contrastive_loss,
+                                     kl_divergence, penetration_loss, prior_loss)
 
 # small enough for milliseconds per step, with every level of the paper's four
 TINY = PriorConfig(resolutions=(16, 8, 4, 2), channels=(4, 8, 8, 16), latent=4, mlp_width=16, human_code=4)
@@ -101,6 +102,66 @@ def test_contrastive_term_is_a_hinge():
     assert metrics["contrastive"] == 0.0
     assert metrics["loss"] == pytest.approx(metrics["recon"] + ablation.w_kl * metrics["kl"]
                                             + ablation.w_penetration * metrics["penetration"], rel=1e-5)
+
+
+def save_prior(directory, config: PriorConfig, seed: int, body: str = "open") -> InteractionPrior:
+    """A randomly initialised prior written as the trainer writes one (weights named "prior.*")."""
+    from chairs_gen.train.checkpoint import save_checkpoint
+
+    torch.manual_seed(seed)
+    model = InteractionPrior(config).eval()
+    save_checkpoint(directory, config={"kind": "prior", "model": {"config": config.to_dict(), "body": body}},
+                    weights={f"prior.{k}": v for k, v in model.state_dict().items()})
+    return model
+
+
+def test_an_ensemble_scores_with_its_members_mean_and_round_trips(tmp_path):
+    from chairs_gen.train.checkpoint import load_model, read_config, save_prior_ensemble
+
+    wider = PriorConfig(**{**TINY.to_dict(), "channels": (6, 8, 12, 16)})  # same grids, other widths
+    members = [save_prior(tmp_path / "a", TINY, seed=0), save_prior(tmp_path / "b", wider, seed=1)]
+    save_prior_ensemble([tmp_path / "a", tmp_path / "b"], tmp_path / "ensemble")
+    kind, ensemble = load_model(tmp_path / "ensemble")
+    assert kind == "prior" and isinstance(ensemble, PriorEnsemble) and not ensemble.training
+    assert ensemble.resolutions == TINY.resolutions
+    objects, humans = random_grids(TINY, batch=6, seed=3)
+    with torch.no_grad():
+        each = [member.score(objects, humans) for member in members]
+        assert not torch.allclose(each[0], each[1])  # two different scorers, or the mean says nothing
+        torch.testing.assert_close(ensemble.score(objects, humans), (each[0] + each[1]) / 2)
+    config = read_config(tmp_path / "ensemble")
+    assert config["model"]["body"] == "open"
+    assert [m["source"] for m in config["model"]["members"]] == [str(tmp_path / "a"), str(tmp_path / "b")]
+    assert config["model"]["members"][1]["model"]["config"]["channels"] == [6, 8, 12, 16]
+
+
+def test_an_ensemble_refuses_members_that_do_not_fit_together(tmp_path):
+    from chairs_gen.train.checkpoint import CheckpointError, load_model, save_prior_ensemble
+
+    save_prior(tmp_path / "a", TINY, seed=0)
+    save_prior(tmp_path / "coarse", PriorConfig(**{**TINY.to_dict(), "resolutions": (8, 4, 2), "channels": (4, 8, 8)}),
+               seed=1)
+    save_prior(tmp_path / "smplx", TINY, seed=2, body="smplx")
+    with pytest.raises(CheckpointError, match="different resolutions"):
+        save_prior_ensemble([tmp_path / "a", tmp_path / "coarse"], tmp_path / "out")
+    with pytest.raises(CheckpointError, match="different bodies"):
+        save_prior_ensemble([tmp_path / "a", tmp_path / "smplx"], tmp_path / "out")
+    with pytest.raises(CheckpointError, match="at least two"):
+        save_prior_ensemble([tmp_path / "a"], tmp_path / "out")
+    save_prior_ensemble([tmp_path / "a", tmp_path / "a"], tmp_path / "pair")
+    with pytest.raises(CheckpointError, match="already an ensemble"):
+        save_prior_ensemble([tmp_path / "pair", tmp_path / "a"], tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+    # a config that names a third member whose weights are not in the file: said exactly
+    config_path = tmp_path / "pair" / "config.json"
+    config = json.loads(config_path.read_text())
+    config["model"]["members"].append(config["model"]["members"][0])
+    config_path.write_text(json.dumps(config))
+    with pytest.raises(CheckpointError, match=r"missing \d+ tensor\(s\) \(members\.2\."):
+        load_model(tmp_path / "pair")
+    cli = run_cli("ensemble", str(tmp_path / "a"), "--out", str(tmp_path / "out"))
+    assert cli.returncode == 2 and "at least two" in cli.stderr and "Traceback" not in cli.stderr
+    assert not (tmp_path / "out").exists()
 
 
 def brute_force_auroc(real, fake) -> float:

@@ -17,14 +17,14 @@ import numpy as np
 import torch
 
 from chairs_gen.errors import ChairsGenError
-from chairs_gen.models.prior import InteractionPrior, auroc
+from chairs_gen.models.prior import InteractionPrior, PriorEnsemble, auroc
 
 # the negatives' seed, one no training run draws with (training perturbs with the run's own seed)
 NEGATIVES_SEED = 1234
 
 
 @torch.no_grad()
-def prior_scores(prior: InteractionPrior, pairs, batch_size: int = 32) -> tuple[torch.Tensor, torch.Tensor]:
+def prior_scores(prior: InteractionPrior | PriorEnsemble, pairs, batch_size: int = 32) -> tuple[torch.Tensor, torch.Tensor]:
     """Scores of the real and of the perturbed pair of every item of `pairs` (a VoxelPairs)."""
     real, fake = [], []
     for start in range(0, len(pairs), batch_size):
@@ -85,7 +85,7 @@ def evaluate_prior(checkpoint: str | os.PathLike, data: str | os.PathLike, split
         raise ChairsGenError(f"{checkpoint}: a {kind} checkpoint, not an interaction prior")
     body_spec = body or read_config(checkpoint)["model"].get("body", "open")
     body_model = load_body_model(body_spec)
-    pairs = voxel_pairs(Path(data), split, body_model, prior.config.resolutions, seed, progress)
+    pairs = voxel_pairs(Path(data), split, body_model, prior.resolutions, seed, progress)
     if len(pairs) == 0:
         raise ChairsGenError(f"{data}: the {split!r} split is empty")
     real, fake = prior_scores(prior, pairs)

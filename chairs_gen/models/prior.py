@@ -159,9 +159,40 @@ class InteractionPrior(nn.Module):
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar) if self.training else mu
         return self.decode(z, human_voxels), mu, logvar
 
+    @property
+    def resolutions(self) -> tuple[int, ...]:
+        """The human grids' resolutions, top first; the object grid is at the top one."""
+        return self.config.resolutions
+
     def score(self, object_voxels: torch.Tensor, human_voxels: Sequence[torch.Tensor]) -> torch.Tensor:
         """The paper's plausibility score (B,): ||mu||, lower = more plausible."""
         return self.encode(object_voxels, human_voxels)[0].norm(dim=-1)
+
+
+class PriorEnsemble(nn.Module):
+    """Priors trained alike from different seeds, scoring as one: the mean of their `||mu||`.
+
+    Each member learns its few dozen training objects its own way, so on held-out objects their
+    mistakes are partly independent and the mean ranks pairs better than either member (two seeds
+    of `training/prior.toml`: test AUROC 0.901 against 0.896 and 0.892, docs/results.md). The
+    members see the same grids, so they must share their resolutions; widths may differ."""
+
+    def __init__(self, members: Sequence[InteractionPrior]):
+        super().__init__()
+        if len(members) < 2:
+            raise ValueError(f"an ensemble needs at least two members, got {len(members)}")
+        resolutions = sorted({member.resolutions for member in members})
+        if len(resolutions) > 1:
+            raise ValueError(f"the members voxelise at different resolutions: {resolutions}")
+        self.members = nn.ModuleList(members)
+
+    @property
+    def resolutions(self) -> tuple[int, ...]:
+        return self.members[0].resolutions
+
+    def score(self, object_voxels: torch.Tensor, human_voxels: Sequence[torch.Tensor]) -> torch.Tensor:
+        """The members' mean score (B,), lower = more plausible."""
+        return torch.stack([member.score(object_voxels, human_voxels) for member in self.members]).mean(0)
 
 
 # ----------------------------------------------------------------------------- losses

@@ -164,8 +164,8 @@ def describe_config_difference(old: dict, new: dict, prefix: str = "") -> list[s
 
 
 def load_model(directory: str | os.PathLike):
-    """(kind, model) from a checkpoint folder, in eval mode: a `PoseDiffusion` or an
-    `InteractionPrior`, rebuilt from its config and checked against the weights."""
+    """(kind, model) from a checkpoint folder, in eval mode: a `PoseDiffusion`, an
+    `InteractionPrior` or a `PriorEnsemble`, rebuilt from its config and checked against the weights."""
     config = read_config(directory)
     kind = config.get("kind")
     if kind == "diffusion":
@@ -174,12 +174,45 @@ def load_model(directory: str | os.PathLike):
         model = PoseDiffusion.from_description(config["model"])
         load_weights_into(model, directory)
     elif kind == "prior":
-        from chairs_gen.models.prior import InteractionPrior, PriorConfig
+        from chairs_gen.models.prior import InteractionPrior, PriorConfig, PriorEnsemble
 
-        model = InteractionPrior(PriorConfig.from_dict(config["model"]["config"]))
-        weights = {k.removeprefix("prior."): v for k, v in read_weights(directory).items()}
+        members = config["model"].get("members")
+        if members is None:  # one trained prior; its training wrapper's names start with "prior."
+            model = InteractionPrior(PriorConfig.from_dict(config["model"]["config"]))
+            weights = {k.removeprefix("prior."): v for k, v in read_weights(directory).items()}
+        else:  # an ensemble (`save_prior_ensemble`): "members.<i>." names
+            model = PriorEnsemble([InteractionPrior(PriorConfig.from_dict(m["model"]["config"])) for m in members])
+            weights = read_weights(directory)
         check_fits(model, weights, str(directory))
         model.load_state_dict(weights)
     else:
         raise CheckpointError(f"{directory}: unknown model kind {kind!r}")
     return kind, model.eval()
+
+
+def save_prior_ensemble(members: list[str | os.PathLike], out: str | os.PathLike) -> Path:
+    """Combine trained interaction-prior checkpoints into one prior checkpoint that scores with
+    their mean (`PriorEnsemble`). Its config keeps every member's own config (recipe, step, data
+    provenance) and where it came from; the members must share their body and voxel resolutions."""
+    from chairs_gen.models.prior import PriorEnsemble
+
+    configs, models = [], []
+    for member in members:
+        config = read_config(member)
+        if config.get("kind") != "prior":
+            raise CheckpointError(f"{member}: a {config.get('kind')} checkpoint, not an interaction prior")
+        if "members" in config["model"]:
+            raise CheckpointError(f"{member}: already an ensemble; give its members instead")
+        configs.append(config)
+        models.append(load_model(member)[1])
+    bodies = sorted({str(config["model"].get("body")) for config in configs})
+    if len(bodies) > 1:
+        raise CheckpointError(f"the members were trained with different bodies ({', '.join(bodies)})")
+    try:
+        ensemble = PriorEnsemble(models)
+    except ValueError as exc:
+        raise CheckpointError(str(exc)) from None
+    described = [{"source": str(member), **{k: v for k, v in config.items() if k != "format_version"}}
+                 for member, config in zip(members, configs)]
+    config = {"kind": "prior", "model": {"body": configs[0]["model"].get("body"), "members": described}}
+    return save_checkpoint(out, config=config, weights=ensemble.state_dict())
