@@ -5,7 +5,7 @@ one object (DDIM-20, DDPM-100, with physics guidance), prior scoring of 32 candi
 
 Targets (2-core CPU): DDIM-20 < 1 s, DDPM-100 < 5 s, guided < 3x unguided, prior scoring < 0.3 s.
 Models are freshly initialised (speed does not depend on the weights), except the shipped prior
-(a two-member ensemble), timed as it scores in the filter.
+(a three-member ensemble), timed as it scores in the filter.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def main() -> None:
                                                 guidance=PhysicsGuidance(objective, scale=1e3)),
                            args.repeats, warmup=1)
             row(f"sample 32, DDIM-20 + physics guidance ({guided / ddim:.1f}x)", guided, "< 3x")
-    shipped = load_model(default_model_dir("prior"))[1]  # the shipped prior: an ensemble of two defaults
+    shipped = load_model(default_model_dir("prior"))[1]  # the shipped prior: an ensemble of three defaults
     for name, prior in (("default", InteractionPrior(PriorConfig()).eval()), ("shipped ensemble", shipped),
                         ("paper size", InteractionPrior(PriorConfig.paper()).eval())):
         top = prior.resolutions[0]

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from safetensors.torch import load_file
 
 from conftest import run_cli, sitting_params
 from chairs_gen.models.prior import (InteractionPrior, PriorConfig, PriorEnsemble, auroc, contrastive_loss,
@@ -128,7 +129,15 @@ def test_an_ensemble_scores_with_its_members_mean_and_round_trips(tmp_path):
     with torch.no_grad():
         each = [member.score(objects, humans) for member in members]
         assert not torch.allclose(each[0], each[1])  # two different scorers, or the mean says nothing
-        torch.testing.assert_close(ensemble.score(objects, humans), (each[0] + each[1]) / 2)
+        # the file holds float16 weights: the members rounded the same way score as the ensemble
+        for member in members:
+            for tensor in member.state_dict().values():
+                tensor.copy_(tensor.half().float())
+        rounded = [member.score(objects, humans) for member in members]
+        torch.testing.assert_close(ensemble.score(objects, humans), (rounded[0] + rounded[1]) / 2)
+        torch.testing.assert_close(rounded[0], each[0], rtol=1e-2, atol=1e-3)
+    assert all(v.dtype == torch.float16 for v in load_file(tmp_path / "ensemble" / "model.safetensors").values())
+    assert all(p.dtype == torch.float32 for p in ensemble.parameters())
     config = read_config(tmp_path / "ensemble")
     assert config["model"]["body"] == "open"
     assert [m["source"] for m in config["model"]["members"]] == [str(tmp_path / "a"), str(tmp_path / "b")]

@@ -177,11 +177,14 @@ def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
     assert json.loads(out.read_text())["score_real"] == pytest.approx(result["score_real"])
     # one test object: its own AUROC is the split's
     assert list(result["objects"].values()) == [{"pairs": 24, "auroc": pytest.approx(result["auroc"])}]
-    # an ensemble of the prior with itself is the same scorer, read through the ensemble's own format
+    # an ensemble of the prior with itself is the same scorer (up to its float16 weights), read
+    # through the ensemble's own format
     cli = run_cli("ensemble", str(tmp_path / "prior" / "checkpoint"), str(tmp_path / "prior" / "checkpoint"),
                   "--out", str(tmp_path / "pair"))
     assert cli.returncode == 0, cli.stderr
-    assert evaluate_prior(tmp_path / "pair", tiny, "test")["score_real"] == pytest.approx(result["score_real"])
+    pair = evaluate_prior(tmp_path / "pair", tiny, "test")
+    assert pair["score_real"] == pytest.approx(result["score_real"], rel=1e-2)
+    assert pair["score_perturbed"] == pytest.approx(result["score_perturbed"], rel=1e-2)
     cli = run_cli("evaluate", "--checkpoint", str(tmp_path / "prior" / "checkpoint"), "--data", str(tiny),
                   "--plausible-negatives", "--json", str(out), "--quiet")
     assert cli.returncode == 0, cli.stderr

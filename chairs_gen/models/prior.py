@@ -173,8 +173,8 @@ class PriorEnsemble(nn.Module):
     """Priors trained alike from different seeds, scoring as one: the mean of their `||mu||`.
 
     Each member learns its few dozen training objects its own way, so on held-out objects their
-    mistakes are partly independent and the mean ranks pairs better than either member (two seeds
-    of `training/prior.toml`: test AUROC 0.901 against 0.896 and 0.892, docs/results.md). The
+    mistakes are partly independent and the mean ranks pairs better than any one member (three
+    seeds of `training/prior.toml`: test AUROC 0.903 against 0.890-0.896, docs/results.md). The
     members see the same grids, so they must share their resolutions; widths may differ."""
 
     def __init__(self, members: Sequence[InteractionPrior]):

@@ -193,7 +193,10 @@ def load_model(directory: str | os.PathLike):
 def save_prior_ensemble(members: list[str | os.PathLike], out: str | os.PathLike) -> Path:
     """Combine trained interaction-prior checkpoints into one prior checkpoint that scores with
     their mean (`PriorEnsemble`). Its config keeps every member's own config (recipe, step, data
-    provenance) and where it came from; the members must share their body and voxel resolutions."""
+    provenance) and where it came from; the members must share their body and voxel resolutions.
+    The weights are stored in float16 and loaded back into float32: half the size (three default
+    members: 9.6 MB), while the scores move by under 1e-3 and the AUROC not at all in its fourth
+    decimal (docs/results.md)."""
     from chairs_gen.models.prior import PriorEnsemble
 
     configs, models = [], []
@@ -215,4 +218,5 @@ def save_prior_ensemble(members: list[str | os.PathLike], out: str | os.PathLike
     described = [{"source": str(member), **{k: v for k, v in config.items() if k != "format_version"}}
                  for member, config in zip(members, configs)]
     config = {"kind": "prior", "model": {"body": configs[0]["model"].get("body"), "members": described}}
-    return save_checkpoint(out, config=config, weights=ensemble.state_dict())
+    weights = {k: v.half() if v.is_floating_point() else v for k, v in ensemble.state_dict().items()}
+    return save_checkpoint(out, config=config, weights=weights)
