@@ -207,12 +207,10 @@ def load_checkpoint_for_sampling(directory: str | os.PathLike):
 def load_prior(directory: str | os.PathLike):
     """(prior, the name of the body it was trained with) of an interaction-prior checkpoint."""
     from chairs_gen.body.load import model_name_of_spec
-    from chairs_gen.train.checkpoint import load_model, read_config
+    from chairs_gen.train.checkpoint import load_prior_checkpoint
 
-    kind, prior = load_model(directory)
-    if kind != "prior":
-        raise ChairsGenError(f"{directory}: a {kind} checkpoint; --prior needs an interaction prior")
-    return prior, model_name_of_spec(read_config(directory)["model"].get("body"))
+    prior, config = load_prior_checkpoint(directory)
+    return prior, model_name_of_spec(config["model"].get("body"))
 
 
 def check_prior_body(prior_body: str, body: BodyModel) -> None:

@@ -77,13 +77,11 @@ def evaluate_prior(checkpoint: str | os.PathLike, data: str | os.PathLike, split
     the plausible-rate criterion and the AUROC against the others and against them (minutes:
     every pair is scored twice on the full mesh). `progress` shows the voxelising of the pairs."""
     from chairs_gen.body.load import load_body_model
-    from chairs_gen.train.checkpoint import load_model, read_config
+    from chairs_gen.train.checkpoint import load_prior_checkpoint
     from chairs_gen.train.prior_task import voxel_pairs
 
-    kind, prior = load_model(checkpoint)
-    if kind != "prior":
-        raise ChairsGenError(f"{checkpoint}: a {kind} checkpoint, not an interaction prior")
-    body_spec = body or read_config(checkpoint)["model"].get("body", "open")
+    prior, config = load_prior_checkpoint(checkpoint)
+    body_spec = body or config["model"].get("body", "open")
     body_model = load_body_model(body_spec)
     pairs = voxel_pairs(Path(data), split, body_model, prior.resolutions, seed, progress)
     if len(pairs) == 0:

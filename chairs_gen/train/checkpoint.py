@@ -190,6 +190,15 @@ def load_model(directory: str | os.PathLike):
     return kind, model.eval()
 
 
+def load_prior_checkpoint(directory: str | os.PathLike):
+    """(prior, config) of an interaction-prior checkpoint (one prior or an ensemble); any other
+    kind of checkpoint is a CheckpointError."""
+    config = read_config(directory)
+    if config.get("kind") != "prior":
+        raise CheckpointError(f"{directory}: a {config.get('kind')} checkpoint, not an interaction prior")
+    return load_model(directory)[1], config
+
+
 def save_prior_ensemble(members: list[str | os.PathLike], out: str | os.PathLike) -> Path:
     """Combine trained interaction-prior checkpoints into one prior checkpoint that scores with
     their mean (`PriorEnsemble`). Its config keeps every member's own config (recipe, step, data
@@ -201,13 +210,11 @@ def save_prior_ensemble(members: list[str | os.PathLike], out: str | os.PathLike
 
     configs, models = [], []
     for member in members:
-        config = read_config(member)
-        if config.get("kind") != "prior":
-            raise CheckpointError(f"{member}: a {config.get('kind')} checkpoint, not an interaction prior")
-        if "members" in config["model"]:
+        model, config = load_prior_checkpoint(member)
+        if isinstance(model, PriorEnsemble):
             raise CheckpointError(f"{member}: already an ensemble; give its members instead")
         configs.append(config)
-        models.append(load_model(member)[1])
+        models.append(model)
     bodies = sorted({str(config["model"].get("body")) for config in configs})
     if len(bodies) > 1:
         raise CheckpointError(f"the members were trained with different bodies ({', '.join(bodies)})")
