@@ -212,6 +212,7 @@ def cmd_sample(args) -> int:
     model, num_points, body, prior = models.model, models.num_points, models.body, models.prior
     settings = SampleSettings(n=args.n, interaction=args.interaction, sampler=args.sampler, steps=args.steps,
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
+                              guidance_min_alpha_cumprod=args.guidance_min_alpha_cumprod,
                               filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
                               max_prior_score=args.max_prior_score, refine=args.refine,
@@ -578,6 +579,9 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--guidance", action=argparse.BooleanOptionalAction, default=defaults.guidance,
                         help="physics guidance (penetration + contact) while sampling")
     sample.add_argument("--guidance-scale", type=float, default=defaults.guidance_scale, help="physics guidance strength")
+    sample.add_argument("--guidance-min-alpha-cumprod", type=float, default=defaults.guidance_min_alpha_cumprod,
+                        help="guide only at steps whose alphas_cumprod is at least this (0: every step; for "
+                             "models whose schedule reaches noise, e.g. 0.6 with --steps 100)")
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
                         help="draw more candidates, drop implausible ones, keep the best --n")
     sample.add_argument("--oversample", type=float, default=defaults.oversample,

@@ -42,6 +42,9 @@ class SampleSettings:
     guidance: bool = True  # physics guidance (penetration + contact through the body and the SDF)
     guidance_scale: float = 100.0  # measured best of 10 / 100 / 1000 on the chairs-like test objects
     guidance_clip: float = 0.1
+    # guide only at steps with alphas_cumprod >= this (0: every step). The shipped model's schedule
+    # keeps >= 0.60 everywhere; a schedule that reaches noise wants ~0.6 and more steps (results.md)
+    guidance_min_alpha_cumprod: float = 0.0
     filter: bool = True
     oversample: float = 3.0  # with the filter: candidates drawn per kept sample
     max_penetration: float = 0.02  # m, CHAIRS penetration depth (object inside the body)
@@ -57,6 +60,8 @@ class SampleSettings:
             raise ChairsGenError(f"unknown sampler {self.sampler!r}; choose one of {', '.join(SAMPLERS)}")
         if self.n <= 0 or self.steps <= 0 or self.oversample < 1:
             raise ChairsGenError("--n and --steps must be positive and the oversampling at least 1")
+        if not 0.0 <= self.guidance_min_alpha_cumprod <= 1.0:
+            raise ChairsGenError(f"--guidance-min-alpha-cumprod must lie in [0, 1], got {self.guidance_min_alpha_cumprod}")
 
 
 @dataclass
@@ -150,7 +155,7 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
                         *, num_points: int, prior=None, progress=None) -> Samples:
     """Draw, score, filter, rank and (optionally) refine; see the module docstring."""
     from chairs_gen.interaction.removal import remove_penetration
-    from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, PhysicsGuidance
+    from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, LowNoiseGuidance, PhysicsGuidance
     from chairs_gen.models.guidance import InteractionObjective
 
     state = obj.as_states(state)[0]
@@ -162,6 +167,8 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     if settings.guidance:
         objective = InteractionObjective(body, model.tokenizer, obj, state[None])
         guidance = PhysicsGuidance(objective, scale=settings.guidance_scale, clip=settings.guidance_clip)
+        if settings.guidance_min_alpha_cumprod > 0:
+            guidance = LowNoiseGuidance(guidance, model.schedule, settings.guidance_min_alpha_cumprod)
     generator = torch.Generator().manual_seed(settings.seed)
     if progress:
         progress(f"drawing {drawn} candidates ({settings.sampler}{'-' + str(settings.steps) if settings.sampler == 'ddim' else ''})")

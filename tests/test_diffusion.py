@@ -20,6 +20,7 @@ from chairs_gen.models.diffusion import (
     DDIMSampler,
     DDPMSampler,
     DiffusionError,
+    LowNoiseGuidance,
     NoiseSchedule,
     PhysicsGuidance,
     cosine_schedule,
@@ -92,6 +93,29 @@ def test_linear_schedule_values():
         assert getattr(schedule, name).dtype == torch.float32, name
     # SceneDiffuser's default does not reach noise: abar_T = prod(1 - beta) ~ 0.60
     assert schedule.alphas_cumprod[-1].item() == pytest.approx(0.6025, abs=1e-3)
+
+
+def test_terminal_snr_is_what_q_keeps_at_the_last_step():
+    for schedule in (linear_schedule(), linear_schedule(100, 1e-4, 0.2), cosine_schedule(100)):
+        abar = float(np.prod(1.0 - schedule.betas.double().numpy()))
+        assert schedule.terminal_snr == pytest.approx(abar / (1.0 - abar), rel=1e-9)
+    assert linear_schedule().terminal_snr == pytest.approx(1.516, abs=1e-3)  # SceneDiffuser's: 0.78 x0 + 0.63 noise
+    assert linear_schedule(100, 1e-4, 0.2).terminal_snr < 1e-4
+
+
+def test_sampling_from_noise_is_biased_where_the_schedule_keeps_signal():
+    """With the exact noise predictor, samplers that start from N(0, 1) reach the data only if
+    q(x_T | x0) is N(0, 1) too. SceneDiffuser's schedule keeps SNR 1.5 at T: its samples are
+    pulled 43 % of the way from the data's mean towards 0 (the tokens' training mean); the same
+    100 linear steps up to beta 0.2 (DDPM's 1,000-step schedule, time-rescaled) land on it."""
+    for steps in (20, 100):
+        flawed, fixed = linear_schedule(), linear_schedule(100, 1e-4, 0.2)
+        mean, std = exact_output_moments(flawed, DDIMSampler(flawed, steps).timesteps.tolist(), eta=0.0)
+        assert abs(mean - MU) > 0.4 * MU and std > 1.3 * S
+        mean, std = exact_output_moments(fixed, DDIMSampler(fixed, steps).timesteps.tolist(), eta=0.0)
+        assert abs(mean - MU) < 0.002 and abs(std / S - 1) < 0.2
+    x = DDIMSampler(fixed, 20).sample(gaussian_oracle(fixed), SHAPE, None, generator=torch.Generator().manual_seed(3)).x0
+    assert_moments(x, *exact_output_moments(fixed, DDIMSampler(fixed, 20).timesteps.tolist(), eta=0.0))
 
 
 def test_cosine_schedule_matches_closed_form():
@@ -413,6 +437,31 @@ def test_physics_guidance_moves_samples_toward_lower_objective():
         objective = squared_distance_to(target)
         assert objective(guided).mean() < 0.8 * objective(plain).mean()
         assert guided.mean().item() > plain.mean().item() + 0.1  # pulled toward the target
+
+
+def test_low_noise_guidance_acts_only_where_alphas_cumprod_reaches_the_threshold():
+    schedule = linear_schedule(100, 1e-4, 0.2)
+    abar = _abar64(schedule)
+    seen = []
+
+    def recording_guidance(x_mean, t):
+        seen.append(int(t[0]))
+        return torch.ones_like(x_mean)
+
+    sampler = DDIMSampler(schedule, 20)
+    low_noise = LowNoiseGuidance(recording_guidance, schedule, 0.6)
+    sampler.sample(gaussian_oracle(schedule), (4, 3), None, generator=torch.Generator().manual_seed(1), guidance=low_noise)
+    visited = sampler.timesteps.tolist()[:-1]  # the last jump (to abar = 1) has no variance: never guided
+    assert seen == [t for t in visited if abar[t] >= 0.6] and 0 < len(seen) < len(visited)
+    zeros = low_noise(torch.ones(4, 3), torch.full((4,), visited[0]))  # a noisy step: zeros, nothing called
+    assert torch.equal(zeros, torch.zeros(4, 3)) and len(seen) == len([t for t in visited if abar[t] >= 0.6])
+    # threshold 0 is the wrapped guidance itself, step for step
+    guidance = PhysicsGuidance(squared_distance_to(1.0), scale=20.0, clip=1.0)
+    draws = [sampler.sample(gaussian_oracle(schedule), (50, 3), None, generator=torch.Generator().manual_seed(2),
+                            guidance=g).x0 for g in (guidance, LowNoiseGuidance(guidance, schedule, 0.0))]
+    torch.testing.assert_close(draws[0], draws[1], rtol=0, atol=0)
+    with pytest.raises(DiffusionError, match="min_alpha_cumprod"):
+        LowNoiseGuidance(guidance, schedule, 1.5)
 
 
 def test_physics_guidance_is_applied_to_the_posterior_mean_scaled_by_its_variance():

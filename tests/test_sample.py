@@ -63,6 +63,10 @@ def test_impossible_thresholds_keep_the_best_and_say_so(trained, tmp_path):
     assert np.all(np.diff(ranking_key(scores)) >= 0)
     bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "0")
     assert bad.returncode == 2 and "must be positive" in bad.stderr
+    bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint),
+                  "--guidance-min-alpha-cumprod", "1.5", "--out", str(tmp_path / "never.npz"))
+    assert bad.returncode == 2 and "--guidance-min-alpha-cumprod must lie in [0, 1], got 1.5" in bad.stderr
+    assert "Traceback" not in bad.stderr and not (tmp_path / "never.npz").exists()
 
 
 def test_sample_without_filter_keeps_every_draw_and_is_deterministic(trained, tmp_path):
@@ -75,6 +79,17 @@ def test_sample_without_filter_keeps_every_draw_and_is_deterministic(trained, tm
     b, _, _ = load_samples(tmp_path / "b.npz")
     assert a.batch_size == 3 and meta["report"]["drawn"] == 3
     np.testing.assert_array_equal(a.transl.numpy(), b.transl.numpy())
+
+
+def test_guidance_restricted_to_steps_no_schedule_reaches_changes_nothing(trained, tmp_path):
+    # every alphas_cumprod is < 1, so with the threshold at 1 guidance never acts: the unguided draw
+    data, checkpoint = trained
+    args = ["sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "3", "--no-filter", "--quiet"]
+    for name, extra in [("plain", ["--no-guidance"]), ("never", ["--guidance-min-alpha-cumprod", "1"]), ("guided", [])]:
+        assert run_cli(*args, *extra, "--out", str(tmp_path / f"{name}.npz")).returncode == 0
+    plain, never, guided = (load_samples(tmp_path / f"{name}.npz")[0] for name in ("plain", "never", "guided"))
+    np.testing.assert_array_equal(never.transl.numpy(), plain.transl.numpy())
+    assert not np.array_equal(guided.transl.numpy(), plain.transl.numpy())
 
 
 def test_sample_bad_input_is_one_line(trained, tmp_path):

@@ -39,7 +39,7 @@ from chairs_gen.errors import ChairsGenError
 
 __all__ = [
     "NoiseSchedule", "linear_schedule", "cosine_schedule",
-    "EpsModel", "Guidance", "ClassifierFreeGuidance", "PhysicsGuidance",
+    "EpsModel", "Guidance", "ClassifierFreeGuidance", "PhysicsGuidance", "LowNoiseGuidance",
     "SampleResult", "Sampler", "DDPMSampler", "DDIMSampler",
     "diffusion_loss", "DiffusionError",
 ]
@@ -151,6 +151,17 @@ class NoiseSchedule:
     @property
     def device(self) -> torch.device:
         return self.betas.device
+
+    @property
+    def terminal_snr(self) -> float:
+        """abar_T / (1 - abar_T), the signal-to-noise ratio q(x_T | x0) keeps at the last step.
+
+        Samplers start from N(0, I), which is what training showed the network at step T only when
+        this is near 0. SceneDiffuser's 100 linear steps to beta 1e-2 keep 1.5 (x_T is 0.78 x0 +
+        0.63 noise), so sampling begins far from anything the network was trained on (Lin et al.
+        2024, "Common diffusion noise schedules and sample steps are flawed")."""
+        abar = torch.cumprod(1.0 - self.betas.double().cpu(), dim=0)[-1].item()
+        return abar / (1.0 - abar)
 
     def to(self, device: torch.device | str) -> NoiseSchedule:
         """A copy with every tensor on `device` (the schedule itself is left as it is)."""
@@ -324,6 +335,36 @@ class PhysicsGuidance:
 
     def __call__(self, x_mean: Tensor, t: Tensor) -> Tensor:
         return self.scale * self.gradient(x_mean).clamp(-self.clip, self.clip)
+
+
+class LowNoiseGuidance:
+    """A guidance that acts only at steps whose alphas_cumprod is at least `min_alpha_cumprod`.
+
+    The objective is computed on the decoded step mean, which is a body only while the sample is
+    mostly signal. SceneDiffuser's schedule never leaves that regime (alphas_cumprod >= 0.60 at
+    every step), but a schedule that reaches noise spends most of its steps where the decoded
+    mean is noise and the gradient pushes it anywhere (docs/results.md, 2026-12-17). Elsewhere it
+    returns zeros without calling the wrapped guidance. Samplers call guidance with one t for the
+    whole batch, so the test is made on the batch's first step.
+    """
+
+    def __init__(self, guidance: Guidance, schedule: NoiseSchedule, min_alpha_cumprod: float):
+        if not 0.0 <= min_alpha_cumprod <= 1.0:
+            raise DiffusionError(f"min_alpha_cumprod must lie in [0, 1], got {min_alpha_cumprod}")
+        self.guidance = guidance
+        self.alphas_cumprod = schedule.alphas_cumprod.detach().cpu()
+        self.min_alpha_cumprod = float(min_alpha_cumprod)
+
+    def __repr__(self) -> str:
+        return f"LowNoiseGuidance({self.guidance!r}, min_alpha_cumprod={self.min_alpha_cumprod})"
+
+    def active(self, step: int) -> bool:
+        return self.alphas_cumprod[step].item() >= self.min_alpha_cumprod
+
+    def __call__(self, x_mean: Tensor, t: Tensor) -> Tensor:
+        if not self.active(int(t.reshape(-1)[0])):
+            return torch.zeros_like(x_mean)
+        return self.guidance(x_mean, t)
 
 
 # --------------------------------------------------------------------------------------------------
