@@ -38,7 +38,7 @@ def main() -> None:
     from tiny_data import write_tiny_dataset
 
     from chairs_gen.body import load_body_model
-    from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, PhysicsGuidance
+    from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, LowNoiseGuidance, PhysicsGuidance
     from chairs_gen.models.guidance import InteractionObjective
     from chairs_gen.models.prior import InteractionPrior, PriorConfig
     from chairs_gen.sampling import default_model_dir
@@ -84,6 +84,14 @@ def main() -> None:
                                                 guidance=PhysicsGuidance(objective, scale=1e3)),
                            args.repeats, warmup=1)
             row(f"sample 32, DDIM-20 + physics guidance ({guided / ddim:.1f}x)", guided, "< 3x")
+            # what `chairs-gen sample` runs by default: the recipe's [model.sampling]
+            defaults = model.sampling
+            own = timed(lambda: model.sample(one, DDIMSampler(model.schedule, steps=defaults.steps), generator=generator(),
+                                             guidance=LowNoiseGuidance(PhysicsGuidance(objective, scale=1e3), model.schedule,
+                                                                       defaults.guidance_min_alpha_cumprod)),
+                        args.repeats, warmup=1)
+            row(f"sample 32, the recipe's DDIM-{defaults.steps} + guidance where abar >= "
+                f"{defaults.guidance_min_alpha_cumprod:g}", own, "< 5000")
     shipped = load_model(default_model_dir("prior"))[1]  # the shipped prior: an ensemble of three defaults
     for name, prior in (("default", InteractionPrior(PriorConfig()).eval()), ("shipped ensemble", shipped),
                         ("paper size", InteractionPrior(PriorConfig.paper()).eval())):

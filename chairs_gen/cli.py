@@ -216,7 +216,7 @@ def cmd_sample(args) -> int:
                               filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
                               max_prior_score=args.max_prior_score, refine=args.refine,
-                              seed=args.seed, trajectory=args.trajectory)
+                              seed=args.seed, trajectory=args.trajectory).for_model(model)
     say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
     samples = sample_interactions(model, body, obj, state, settings, num_points=num_points, prior=prior, progress=say)
     samples.metadata = {"object": obj.name, "object_source": obj.source, "state": obj.state_dict(state),
@@ -573,15 +573,16 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--prior", help="interaction prior checkpoint (default: the shipped prior, if any)")
     _body_argument(sample)
     sample.add_argument("--sampler", choices=list(SAMPLERS), default=defaults.sampler)
-    sample.add_argument("--steps", type=_positive_int, default=defaults.steps, help="DDIM steps")
+    sample.add_argument("--steps", type=_positive_int, default=defaults.steps,
+                        help="DDIM steps (default: the model's own, in its config's [model.sampling]; 20 if it names none)")
     sample.add_argument("--cfg-scale", type=float, default=defaults.cfg_scale,
                         help="classifier-free guidance scale (1: off)")
     sample.add_argument("--guidance", action=argparse.BooleanOptionalAction, default=defaults.guidance,
                         help="physics guidance (penetration + contact) while sampling")
     sample.add_argument("--guidance-scale", type=float, default=defaults.guidance_scale, help="physics guidance strength")
     sample.add_argument("--guidance-min-alpha-cumprod", type=float, default=defaults.guidance_min_alpha_cumprod,
-                        help="guide only at steps whose alphas_cumprod is at least this (0: every step; for "
-                             "models whose schedule reaches noise, e.g. 0.6 with --steps 100)")
+                        help="guide only at steps whose alphas_cumprod is at least this (0: every step; "
+                             "default: the model's own, 0 if it names none)")
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
                         help="draw more candidates, drop implausible ones, keep the best --n")
     sample.add_argument("--oversample", type=float, default=defaults.oversample,

@@ -12,7 +12,7 @@ import json
 import math
 import os
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,15 +36,14 @@ class SampleSettings:
     n: int = 16
     interaction: str | None = None  # a pose program / instruction the model knows; None: left open
     sampler: str = "ddim"
-    steps: int = 20  # DDIM steps (DDPM always runs the whole schedule)
+    steps: int | None = None  # DDIM steps (DDPM always runs the whole schedule); None: the model's
     eta: float = 0.0
     cfg_scale: float = 1.0  # classifier-free guidance; 1: plain conditional
     guidance: bool = True  # physics guidance (penetration + contact through the body and the SDF)
     guidance_scale: float = 100.0  # measured best of 10 / 100 / 1000 on the chairs-like test objects
     guidance_clip: float = 0.1
-    # guide only at steps with alphas_cumprod >= this (0: every step). The shipped model's schedule
-    # keeps >= 0.60 everywhere; a schedule that reaches noise wants ~0.6 and more steps (results.md)
-    guidance_min_alpha_cumprod: float = 0.0
+    # guide only at steps with alphas_cumprod >= this (0: every step); None: the model's
+    guidance_min_alpha_cumprod: float | None = None
     filter: bool = True
     oversample: float = 3.0  # with the filter: candidates drawn per kept sample
     max_penetration: float = 0.02  # m, CHAIRS penetration depth (object inside the body)
@@ -58,10 +57,19 @@ class SampleSettings:
     def __post_init__(self):
         if self.sampler not in SAMPLERS:
             raise ChairsGenError(f"unknown sampler {self.sampler!r}; choose one of {', '.join(SAMPLERS)}")
-        if self.n <= 0 or self.steps <= 0 or self.oversample < 1:
+        if self.n <= 0 or (self.steps is not None and self.steps <= 0) or self.oversample < 1:
             raise ChairsGenError("--n and --steps must be positive and the oversampling at least 1")
-        if not 0.0 <= self.guidance_min_alpha_cumprod <= 1.0:
+        if self.guidance_min_alpha_cumprod is not None and not 0.0 <= self.guidance_min_alpha_cumprod <= 1.0:
             raise ChairsGenError(f"--guidance-min-alpha-cumprod must lie in [0, 1], got {self.guidance_min_alpha_cumprod}")
+
+
+    def for_model(self, model) -> "SampleSettings":
+        """These settings with what is left open (None) taken from the model's sampling defaults."""
+        defaults = model.sampling
+        return replace(self, steps=defaults.steps if self.steps is None else self.steps,
+                       guidance_min_alpha_cumprod=(defaults.guidance_min_alpha_cumprod
+                                                   if self.guidance_min_alpha_cumprod is None
+                                                   else self.guidance_min_alpha_cumprod))
 
 
 @dataclass
@@ -158,6 +166,7 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, LowNoiseGuidance, PhysicsGuidance
     from chairs_gen.models.guidance import InteractionObjective
 
+    settings = settings.for_model(model)
     state = obj.as_states(state)[0]
     drawn = math.ceil(settings.n * settings.oversample) if settings.filter else settings.n
     batch = condition_batch(obj, state, num_points, drawn, model.interaction_index(settings.interaction))

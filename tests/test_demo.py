@@ -45,7 +45,9 @@ def test_demo_writes_a_recording_and_a_summary(tmp_path):
 def test_the_shipped_model_sits_higher_on_a_higher_seat():
     """The denoiser must see the object: its sampled pelvis height follows the seat height. (A
     model whose object tokens were nearly constant sampled the same height, 0.63 m, on a 0.47 m
-    stool and a 0.68 m bar stool.)"""
+    stool and a 0.68 m bar stool; with batch norm but SceneDiffuser's schedule, whose x_T keeps
+    0.78 x0 and so pulls samples toward the training mean, the height rose by 0.6 x the seat's.
+    The shipped model: 1.14 x.)"""
     from chairs_gen.objects.procedural import generate_object
     from chairs_gen.sampling import SampleSettings, load_sampling_models, sample_interactions
 
@@ -60,4 +62,4 @@ def test_the_shipped_model_sits_higher_on_a_higher_seat():
     (low_seat, low_pelvis), (high_seat, high_pelvis) = heights["stool"], heights["bar_stool"]
     assert high_seat - low_seat > 0.15
     # The mean over 32 samples has a standard error of about 1.5 cm.
-    assert high_pelvis - low_pelvis > 0.3 * (high_seat - low_seat)
+    assert high_pelvis - low_pelvis > 0.8 * (high_seat - low_seat)

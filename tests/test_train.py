@@ -149,10 +149,35 @@ def test_every_shipped_recipe_loads_and_builds(path):
 
         model = build_pose_diffusion(recipe.model, BodyParams.identity(4), ["sit_upright"])
         assert sum(p.numel() for p in model.parameters()) > 10_000
+        if path.name != "smoke.toml":  # the recipes of real models end at noise, as the samplers start
+            assert model.schedule.terminal_snr < 1e-3 and model.sampling.guidance_min_alpha_cumprod > 0
     else:
         from chairs_gen.models.prior import InteractionPrior, PriorConfig
 
         InteractionPrior(PriorConfig.from_dict(recipe.model))
+
+
+def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
+    from chairs_gen.body.params import BodyParams
+    from chairs_gen.models.pose_diffusion import PoseDiffusion, build_pose_diffusion
+    from chairs_gen.sampling import SampleSettings
+    from chairs_gen.train.config import load_recipe
+
+    table = load_recipe(ROOT / "training" / "smoke.toml").model
+    plain = build_pose_diffusion(table, BodyParams.identity(4), ["sit_upright"])
+    assert SampleSettings().for_model(plain).steps == 20  # a config naming none: DDIM-20, guided everywhere
+    assert SampleSettings().for_model(plain).guidance_min_alpha_cumprod == 0.0
+    own = {**table, "sampling": {"steps": 50, "guidance_min_alpha_cumprod": 0.6}}
+    model = build_pose_diffusion(own, BodyParams.identity(4), ["sit_upright"])
+    rebuilt = PoseDiffusion.from_description(model.describe())  # what a checkpoint's config.json gives back
+    resolved = SampleSettings(n=3).for_model(rebuilt)
+    assert (resolved.steps, resolved.guidance_min_alpha_cumprod, resolved.n) == (50, 0.6, 3)
+    chosen = SampleSettings(steps=7, guidance_min_alpha_cumprod=0.0).for_model(rebuilt)
+    assert (chosen.steps, chosen.guidance_min_alpha_cumprod) == (7, 0.0)
+    with pytest.raises(ChairsGenError, match=r"\[model.sampling\]: unknown key\(s\) step"):
+        build_pose_diffusion({**table, "sampling": {"step": 50}}, BodyParams.identity(4), ["sit_upright"])
+    with pytest.raises(ChairsGenError, match=r"steps must lie in \[1, "):
+        build_pose_diffusion({**table, "sampling": {"steps": 10_000}}, BodyParams.identity(4), ["sit_upright"])
 
 
 def test_prior_trains_loads_and_evaluates(tiny, tmp_path):

@@ -30,6 +30,18 @@ SCHEDULES = ("linear", "cosine")
 NONE_LABEL = "none"  # interaction index 0
 
 
+@dataclass(frozen=True)
+class SamplingDefaults:
+    """How the model is sampled unless the user says otherwise: both depend on its schedule.
+
+    SceneDiffuser's schedule keeps alphas_cumprod >= 0.60, so DDIM-20 guided at every step suits
+    it; a schedule that reaches noise wants more steps and guidance only on its low-noise ones
+    (docs/results.md, 2026-12-17)."""
+
+    steps: int = 20  # DDIM steps
+    guidance_min_alpha_cumprod: float = 0.0  # physics guidance only where alphas_cumprod >= this
+
+
 @dataclass
 class PoseDiffusionConfig:
     network: str = "pose_denoiser"
@@ -42,6 +54,7 @@ class PoseDiffusionConfig:
     beta_end: float = 1e-2
     condition_dropout: float = 0.1  # classifier-free guidance: the object/articulation condition
     interaction_dropout: float = 0.3  # the label alone, so it can be left open at sampling
+    sampling: dict = field(default_factory=dict)  # SamplingDefaults fields
 
     def __post_init__(self):
         if self.network not in NETWORKS:
@@ -69,6 +82,10 @@ class PoseDiffusion(nn.Module):
         self.denoiser = network(config_from_dict(network_config, {**sizes, **network_config.layout_of(tokenizer)},
                                                  "[model.denoiser]"))
         self.schedule = make_schedule(config)
+        self.sampling = config_from_dict(SamplingDefaults, config.sampling, "[model.sampling]")
+        if not 1 <= self.sampling.steps <= config.steps or not 0.0 <= self.sampling.guidance_min_alpha_cumprod <= 1.0:
+            raise ChairsGenError(f"[model.sampling]: steps must lie in [1, {config.steps}] and "
+                                 f"guidance_min_alpha_cumprod in [0, 1], got {self.sampling}")
         self.register_buffer("token_valid", tokenizer.valid.clone(), persistent=False)
 
     # ------------------------------------------------------------------ description
