@@ -196,6 +196,7 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
         scores = plain["scores"][object_id]
         assert row["penetration_depth_mm"] == pytest.approx(1000 * np.mean(scores["penetration_depth"]), rel=1e-6)
     assert report["articulated_objects"] == [] and "articulated" not in plain  # the test split: one armchair
+    assert report["sampling"] == {"steps": 20, "guidance_min_alpha_cumprod": 0.0}  # the smoke recipe names none
     compare_dir = tmp_path / "report"
     result = run_cli("compare", "--run", f"a={checkpoint}", f"b={checkpoint}", "--data", str(data), "--n", "2",
                      "--split", "train", "--variant", "plain", "--out", str(compare_dir), "--quiet")

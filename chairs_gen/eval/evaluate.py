@@ -5,6 +5,7 @@ sample counts, written as a report (markdown table, PNG plots, one rerun recordi
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -64,6 +65,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     truth = _ground_truth(dataset, body)
     chosen = sorted(truth) if objects is None else [o for o in objects if o in truth]
     result = {"checkpoint": str(checkpoint), "data": str(data), "split": split, "n": n, "seed": seed, "body": body_spec,
+              "sampling": dataclasses.asdict(model.sampling),  # the model's own steps and guidance onset
               "objects": chosen, "articulated_objects": [o for o in chosen if dataset.object(o).num_joints],
               "variants": {}}
     samples_kept = {}
