@@ -38,10 +38,10 @@ def main() -> None:
     from tiny_data import write_tiny_dataset
 
     from chairs_gen.body import load_body_model
-    from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, LowNoiseGuidance, PhysicsGuidance
+    from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, PhysicsGuidance
     from chairs_gen.models.guidance import InteractionObjective
     from chairs_gen.models.prior import InteractionPrior, PriorConfig
-    from chairs_gen.sampling import default_model_dir
+    from chairs_gen.sampling import SampleSettings, default_model_dir, sampler_and_guidance
     from chairs_gen.train.checkpoint import load_model
     from chairs_gen.train.config import load_recipe
     from chairs_gen.train.distributed import World
@@ -84,14 +84,13 @@ def main() -> None:
                                                 guidance=PhysicsGuidance(objective, scale=1e3)),
                            args.repeats, warmup=1)
             row(f"sample 32, DDIM-20 + physics guidance ({guided / ddim:.1f}x)", guided, "< 3x")
-            # what `chairs-gen sample` runs by default: the recipe's [model.sampling]
-            defaults = model.sampling
-            own = timed(lambda: model.sample(one, DDIMSampler(model.schedule, steps=defaults.steps), generator=generator(),
-                                             guidance=LowNoiseGuidance(PhysicsGuidance(objective, scale=1e3), model.schedule,
-                                                                       defaults.guidance_min_alpha_cumprod)),
+            # what `chairs-gen sample` draws with by default: the recipe's [model.sampling]
+            settings = SampleSettings().for_model(model)
+            sampler, guidance = sampler_and_guidance(model, body, obj, state, settings)
+            own = timed(lambda: model.sample(one, sampler, guidance=guidance, generator=generator()),
                         args.repeats, warmup=1)
-            row(f"sample 32, the recipe's DDIM-{defaults.steps} + guidance where abar >= "
-                f"{defaults.guidance_min_alpha_cumprod:g}", own, "< 5000")
+            row(f"sample 32, the recipe's DDIM-{settings.steps} + guidance where abar >= "
+                f"{settings.guidance_min_alpha_cumprod:g}", own, "< 5000")
     shipped = load_model(default_model_dir("prior"))[1]  # the shipped prior: an ensemble of three defaults
     for name, prior in (("default", InteractionPrior(PriorConfig()).eval()), ("shipped ensemble", shipped),
                         ("paper size", InteractionPrior(PriorConfig.paper()).eval())):

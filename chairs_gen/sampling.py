@@ -62,7 +62,6 @@ class SampleSettings:
         if self.guidance_min_alpha_cumprod is not None and not 0.0 <= self.guidance_min_alpha_cumprod <= 1.0:
             raise ChairsGenError(f"--guidance-min-alpha-cumprod must lie in [0, 1], got {self.guidance_min_alpha_cumprod}")
 
-
     def for_model(self, model) -> "SampleSettings":
         """These settings with what is left open (None) taken from the model's sampling defaults."""
         defaults = model.sampling
@@ -159,25 +158,34 @@ def ranking_key(scores: dict[str, np.ndarray]) -> np.ndarray:
     return key
 
 
+def sampler_and_guidance(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor,
+                         settings: SampleSettings):
+    """The sampler and the physics guidance (None without) that `settings`, resolved against the
+    model (`SampleSettings.for_model`), ask for on `obj` at `state` (its (J,) joint values)."""
+    from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, LowNoiseGuidance, PhysicsGuidance
+    from chairs_gen.models.guidance import InteractionObjective
+
+    sampler = (DDIMSampler(model.schedule, steps=settings.steps, eta=settings.eta) if settings.sampler == "ddim"
+               else DDPMSampler(model.schedule))
+    if not settings.guidance:
+        return sampler, None
+    objective = InteractionObjective(body, model.tokenizer, obj, state[None])
+    guidance = PhysicsGuidance(objective, scale=settings.guidance_scale, clip=settings.guidance_clip)
+    if settings.guidance_min_alpha_cumprod > 0:
+        guidance = LowNoiseGuidance(guidance, model.schedule, settings.guidance_min_alpha_cumprod)
+    return sampler, guidance
+
+
 def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, settings: SampleSettings,
                         *, num_points: int, prior=None, progress=None) -> Samples:
     """Draw, score, filter, rank and (optionally) refine; see the module docstring."""
     from chairs_gen.interaction.removal import remove_penetration
-    from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, LowNoiseGuidance, PhysicsGuidance
-    from chairs_gen.models.guidance import InteractionObjective
 
     settings = settings.for_model(model)
     state = obj.as_states(state)[0]
     drawn = math.ceil(settings.n * settings.oversample) if settings.filter else settings.n
     batch = condition_batch(obj, state, num_points, drawn, model.interaction_index(settings.interaction))
-    sampler = (DDIMSampler(model.schedule, steps=settings.steps, eta=settings.eta) if settings.sampler == "ddim"
-               else DDPMSampler(model.schedule))
-    guidance = None
-    if settings.guidance:
-        objective = InteractionObjective(body, model.tokenizer, obj, state[None])
-        guidance = PhysicsGuidance(objective, scale=settings.guidance_scale, clip=settings.guidance_clip)
-        if settings.guidance_min_alpha_cumprod > 0:
-            guidance = LowNoiseGuidance(guidance, model.schedule, settings.guidance_min_alpha_cumprod)
+    sampler, guidance = sampler_and_guidance(model, body, obj, state, settings)
     generator = torch.Generator().manual_seed(settings.seed)
     if progress:
         progress(f"drawing {drawn} candidates ({settings.sampler}{'-' + str(settings.steps) if settings.sampler == 'ddim' else ''})")
@@ -211,21 +219,18 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
 
 def load_checkpoint_for_sampling(directory: str | os.PathLike):
     """(model, num_points, description) of a diffusion checkpoint."""
-    from chairs_gen.train.checkpoint import load_model, read_config
+    from chairs_gen.train.checkpoint import load_checkpoint
 
-    kind, model = load_model(directory)
-    if kind != "diffusion":
-        raise ChairsGenError(f"{directory}: a {kind} checkpoint; --checkpoint needs a diffusion model")
-    config = read_config(directory)
+    model, config = load_checkpoint(directory, "diffusion")
     return model, int(config["recipe"]["data"]["num_points"]), config
 
 
 def load_prior(directory: str | os.PathLike):
     """(prior, the name of the body it was trained with) of an interaction-prior checkpoint."""
     from chairs_gen.body.load import model_name_of_spec
-    from chairs_gen.train.checkpoint import load_prior_checkpoint
+    from chairs_gen.train.checkpoint import load_checkpoint
 
-    prior, config = load_prior_checkpoint(directory)
+    prior, config = load_checkpoint(directory, "prior")
     return prior, model_name_of_spec(config["model"].get("body"))
 
 

@@ -77,10 +77,10 @@ def evaluate_prior(checkpoint: str | os.PathLike, data: str | os.PathLike, split
     the plausible-rate criterion and the AUROC against the others and against them (minutes:
     every pair is scored twice on the full mesh). `progress` shows the voxelising of the pairs."""
     from chairs_gen.body.load import load_body_model
-    from chairs_gen.train.checkpoint import load_prior_checkpoint
+    from chairs_gen.train.checkpoint import load_checkpoint
     from chairs_gen.train.prior_task import voxel_pairs
 
-    prior, config = load_prior_checkpoint(checkpoint)
+    prior, config = load_checkpoint(checkpoint, "prior")
     body_spec = body or config["model"].get("body", "open")
     body_model = load_body_model(body_spec)
     pairs = voxel_pairs(Path(data), split, body_model, prior.resolutions, seed, progress)

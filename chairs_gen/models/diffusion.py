@@ -152,6 +152,11 @@ class NoiseSchedule:
     def device(self) -> torch.device:
         return self.betas.device
 
+    def alphas_cumprod_float64(self) -> Tensor:
+        """alphas_cumprod recomputed in float64 on the CPU, for what needs more than the stored
+        float32: ratios of products near 1 (DDIM's 1 - a / a'), terminal SNRs of 1e-5."""
+        return torch.cumprod(1.0 - self.betas.double().cpu(), dim=0)
+
     @property
     def terminal_snr(self) -> float:
         """abar_T / (1 - abar_T), the signal-to-noise ratio q(x_T | x0) keeps at the last step.
@@ -160,7 +165,7 @@ class NoiseSchedule:
         this is near 0. SceneDiffuser's 100 linear steps to beta 1e-2 keep 1.5 (x_T is 0.78 x0 +
         0.63 noise), so sampling begins far from anything the network was trained on (Lin et al.
         2024, "Common diffusion noise schedules and sample steps are flawed")."""
-        abar = torch.cumprod(1.0 - self.betas.double().cpu(), dim=0)[-1].item()
+        abar = self.alphas_cumprod_float64()[-1].item()
         return abar / (1.0 - abar)
 
     def to(self, device: torch.device | str) -> NoiseSchedule:
@@ -352,17 +357,14 @@ class LowNoiseGuidance:
         if not 0.0 <= min_alpha_cumprod <= 1.0:
             raise DiffusionError(f"min_alpha_cumprod must lie in [0, 1], got {min_alpha_cumprod}")
         self.guidance = guidance
-        self.alphas_cumprod = schedule.alphas_cumprod.detach().cpu()
+        self.alphas_cumprod = schedule.alphas_cumprod_float64()
         self.min_alpha_cumprod = float(min_alpha_cumprod)
 
     def __repr__(self) -> str:
         return f"LowNoiseGuidance({self.guidance!r}, min_alpha_cumprod={self.min_alpha_cumprod})"
 
-    def active(self, step: int) -> bool:
-        return self.alphas_cumprod[step].item() >= self.min_alpha_cumprod
-
     def __call__(self, x_mean: Tensor, t: Tensor) -> Tensor:
-        if not self.active(int(t.reshape(-1)[0])):
+        if self.alphas_cumprod[int(t.reshape(-1)[0])].item() < self.min_alpha_cumprod:
             return torch.zeros_like(x_mean)
         return self.guidance(x_mean, t)
 
@@ -531,9 +533,9 @@ class DDIMSampler(Sampler):
 
     def _plan(self) -> list[_DDIMStep]:
         steps = self._steps_ascending()[::-1]
-        # In float64 from the betas: 1 - a / a' is a small difference of products near 1, which the
-        # stored float32 alphas_cumprod would give only to ~1e-3 relative.
-        abar = torch.cumprod(1.0 - self.schedule.betas.double().cpu(), dim=0)
+        # 1 - a / a' is a small difference of products near 1, which the stored float32
+        # alphas_cumprod would give only to ~1e-3 relative.
+        abar = self.schedule.alphas_cumprod_float64()
         plan = []
         for index, t in enumerate(steps):
             a = abar[t].item()

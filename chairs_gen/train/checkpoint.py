@@ -163,10 +163,27 @@ def describe_config_difference(old: dict, new: dict, prefix: str = "") -> list[s
     return out
 
 
+_KIND_NAMES = {"diffusion": "a diffusion model", "prior": "an interaction prior"}
+
+
 def load_model(directory: str | os.PathLike):
     """(kind, model) from a checkpoint folder, in eval mode: a `PoseDiffusion`, an
     `InteractionPrior` or a `PriorEnsemble`, rebuilt from its config and checked against the weights."""
     config = read_config(directory)
+    return config.get("kind"), model_from_config(config, directory)
+
+
+def load_checkpoint(directory: str | os.PathLike, kind: str):
+    """(model, config) of a checkpoint that must hold a model of `kind` ("diffusion" or "prior");
+    any other kind is a CheckpointError. The config is read once, for both."""
+    config = read_config(directory)
+    if config.get("kind") != kind:
+        raise CheckpointError(f"{directory}: a {config.get('kind')} checkpoint, not {_KIND_NAMES[kind]}")
+    return model_from_config(config, directory), config
+
+
+def model_from_config(config: dict, directory: str | os.PathLike):
+    """The model a checkpoint's config describes, with the folder's weights loaded, in eval mode."""
     kind = config.get("kind")
     if kind == "diffusion":
         from chairs_gen.models.pose_diffusion import PoseDiffusion
@@ -187,16 +204,7 @@ def load_model(directory: str | os.PathLike):
         model.load_state_dict(weights)
     else:
         raise CheckpointError(f"{directory}: unknown model kind {kind!r}")
-    return kind, model.eval()
-
-
-def load_prior_checkpoint(directory: str | os.PathLike):
-    """(prior, config) of an interaction-prior checkpoint (one prior or an ensemble); any other
-    kind of checkpoint is a CheckpointError."""
-    config = read_config(directory)
-    if config.get("kind") != "prior":
-        raise CheckpointError(f"{directory}: a {config.get('kind')} checkpoint, not an interaction prior")
-    return load_model(directory)[1], config
+    return model.eval()
 
 
 def save_prior_ensemble(members: list[str | os.PathLike], out: str | os.PathLike) -> Path:
@@ -210,7 +218,7 @@ def save_prior_ensemble(members: list[str | os.PathLike], out: str | os.PathLike
 
     configs, models = [], []
     for member in members:
-        model, config = load_prior_checkpoint(member)
+        model, config = load_checkpoint(member, "prior")
         if isinstance(model, PriorEnsemble):
             raise CheckpointError(f"{member}: already an ensemble; give its members instead")
         configs.append(config)
