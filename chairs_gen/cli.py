@@ -9,6 +9,7 @@ each, prefixed `warning:`.
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import os
 import sys
@@ -225,6 +226,9 @@ def cmd_sample(args) -> int:
     report = samples.report
     dropped = ", ".join(f"{k} {v}" for k, v in report["dropped"].items()) or "none"
     print(f"drew {report['drawn']}, dropped {report['drawn'] - report['passed']} ({dropped}), kept {report['kept']}")
+    if args.interaction is None and set(report["interactions"]) != {"none"}:
+        kinds = collections.Counter(report["interactions"])
+        print("kept interactions: " + ", ".join(f"{name} {count}" for name, count in kinds.most_common()))
     if report["fallback"]:
         print(f"warning: no candidate passed the filter; kept the best {report['kept']} anyway (they are over "
               f"the thresholds: see their scores)", file=sys.stderr)
@@ -238,7 +242,8 @@ def cmd_sample(args) -> int:
 
         trajectory = [model.decode(step) for step in samples.trajectory] if samples.trajectory else None
         write_samples_recording(args.rrd, obj, state, body, samples.params, samples.scores, overlay=args.overlay,
-                                trajectory=trajectory, title=f"{obj.name}: {report['kept']} samples")
+                                trajectory=trajectory, labels=report["interactions"],
+                                title=f"{obj.name}: {report['kept']} samples")
         _announce_recording(args.rrd, args.spawn)
     return 0
 
@@ -269,6 +274,7 @@ def cmd_view(args) -> int:
     state = obj.state(metadata.get("state") or {})
     body = load_body_model(args.body or spec_of_model_name(metadata.get("body")))
     write_samples_recording(args.rrd, obj, state, body, params, scores, overlay=args.overlay,
+                            labels=metadata.get("report", {}).get("interactions"),
                             title=f"{obj.name}: {params.batch_size} samples")
     _announce_recording(args.rrd, args.spawn)
     return 0
@@ -567,7 +573,9 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--up-axis", default="z", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: up axis")
     sample.add_argument("--front-axis", default="x", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: front axis")
     sample.add_argument("--scale", type=float, default=1.0, help="meshes: multiply coordinates by this")
-    sample.add_argument("--interaction", help="ask for one interaction (a pose program the model knows); default: open")
+    sample.add_argument("--interaction", help="ask for one interaction (a pose program the model knows); 'none': "
+                        "the label dropped (the pose marginal); default: open, each sample's interaction drawn "
+                        "from the model's p(interaction | object) where it has one")
     sample.add_argument("--n", type=_positive_int, default=defaults.n, help="samples to keep")
     sample.add_argument("--checkpoint", help="diffusion checkpoint folder (default: the shipped model)")
     sample.add_argument("--prior", help="interaction prior checkpoint (default: the shipped prior, if any)")

@@ -46,7 +46,8 @@ def run_demo(out: str | os.PathLike = "demo.rrd", n: int = 4, seed: int = 0,
                 samples = sample_interactions(models.model, body, obj, state, settings, num_points=models.num_points,
                                               prior=models.prior)
                 log_samples(rec, obj, state, body, samples.params, samples.scores, root=f"demo/{row}",
-                            origin=(0.0, 3.0 * row, 0.0), title=f"{obj.name} {values or ''}", table=False)
+                            origin=(0.0, 3.0 * row, 0.0), title=f"{obj.name} {values or ''}", table=False,
+                            labels=samples.report["interactions"])
                 scores = samples.scores
                 # the filter's own thresholds, counted again on what was kept (it may keep the best
                 # failures when nothing passes)

@@ -34,7 +34,9 @@ SCORE_KEYS = ("penetration_depth", "body_penetration_max", "contact_value", "non
 @dataclass
 class SampleSettings:
     n: int = 16
-    interaction: str | None = None  # a pose program / instruction the model knows; None: left open
+    # a pose program / instruction the model knows; "none": the label dropped (the pose marginal);
+    # None: left open, drawn per sample from the model's p(interaction | object) where it has one
+    interaction: str | None = None
     sampler: str = "ddim"
     steps: int | None = None  # DDIM steps (DDPM always runs the whole schedule); None: the model's
     eta: float = 0.0
@@ -185,6 +187,8 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     state = obj.as_states(state)[0]
     drawn = math.ceil(settings.n * settings.oversample) if settings.filter else settings.n
     batch = condition_batch(obj, state, num_points, drawn, model.interaction_index(settings.interaction))
+    if settings.interaction is None:  # left open: each candidate's label from p(interaction | object)
+        batch["interaction_index"] = model.draw_interactions(batch, torch.Generator().manual_seed(settings.seed))
     sampler, guidance = sampler_and_guidance(model, body, obj, state, settings)
     generator = torch.Generator().manual_seed(settings.seed)
     if progress:
@@ -204,7 +208,8 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     if fallback:
         order = list(ranked[: settings.n])
     report = {"drawn": drawn, "passed": int((~dropped).sum()), "kept": len(order), "fallback": fallback,
-              "dropped": {name: int(mask.sum()) for name, mask in reasons.items()}}
+              "dropped": {name: int(mask.sum()) for name, mask in reasons.items()},
+              "interactions": [model.interactions[int(batch["interaction_index"][i])] for i in order]}
     keep = torch.as_tensor(order, dtype=torch.long)
     params = params.map(lambda t: t[keep])
     scores = {k: v[order] for k, v in scores.items()}

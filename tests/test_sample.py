@@ -1,5 +1,6 @@
 """`chairs-gen sample` and `chairs-gen view`: candidates are drawn, scored, filtered and ranked as
-documented; the outputs round-trip; the recording opens in the real viewer and shows the scene."""
+documented; an open interaction is drawn from the model's head; the outputs round-trip; the
+recording opens in the real viewer and shows the scene."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from conftest import run_cli
 from tiny_data import write_tiny_dataset
@@ -90,6 +92,56 @@ def test_guidance_restricted_to_steps_no_schedule_reaches_changes_nothing(traine
     plain, never, guided = (load_samples(tmp_path / f"{name}.npz")[0] for name in ("plain", "never", "guided"))
     np.testing.assert_array_equal(never.transl.numpy(), plain.transl.numpy())
     assert not np.array_equal(guided.transl.numpy(), plain.transl.numpy())
+
+
+def test_an_open_label_is_drawn_from_the_head_and_none_drops_it(trained, open_body):
+    from chairs_gen.data.prepared import PreparedDataset
+    from chairs_gen.sampling import SampleSettings, load_checkpoint_for_sampling, sample_interactions
+
+    data, checkpoint = trained
+    model, num_points, _ = load_checkpoint_for_sampling(checkpoint)
+    obj = PreparedDataset(data, "train", num_points=num_points).object("stool_0_005")
+    state = obj.state({})
+    settings = dict(n=4, guidance=False, filter=False, seed=5)
+
+    def draw(interaction):
+        samples = sample_interactions(model, open_body, obj, state, SampleSettings(interaction=interaction, **settings),
+                                      num_points=num_points)
+        return samples.params.transl, samples.report["interactions"]
+
+    # a head certain of "lean_back": the open draw is the draw asked for lean_back, bit for bit
+    last = model.interaction_head.mlp[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([20.0, -20.0]))  # labels 1.. = lean_back, sit_upright
+    open_transl, open_labels = draw(None)
+    asked_transl, asked_labels = draw("lean_back")
+    assert open_labels == asked_labels == ["lean_back"] * 4
+    torch.testing.assert_close(open_transl, asked_transl, rtol=0, atol=0)
+    # "none" drops the label: the same as a model without a head leaving it open
+    none_transl, none_labels = draw("none")
+    assert none_labels == ["none"] * 4 and not torch.equal(none_transl, open_transl)
+    model.interaction_head = None
+    headless_transl, headless_labels = draw(None)
+    assert headless_labels == ["none"] * 4
+    torch.testing.assert_close(headless_transl, none_transl, rtol=0, atol=0)
+
+
+def test_the_cli_reports_and_saves_each_samples_interaction(trained, tmp_path):
+    data, checkpoint = trained
+    args = ["sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "6", "--no-filter",
+            "--no-guidance"]
+    result = run_cli(*args, "--out", str(tmp_path / "open.npz"), "--rrd", str(tmp_path / "open.rrd"))
+    assert result.returncode == 0, result.stderr
+    _, _, metadata = load_samples(tmp_path / "open.npz")
+    labels = metadata["report"]["interactions"]
+    assert len(labels) == 6 and set(labels) <= {"lean_back", "sit_upright"}
+    line = next(s for s in result.stdout.splitlines() if s.startswith("kept interactions: "))
+    assert sum(int(part.split()[-1]) for part in line.removeprefix("kept interactions: ").split(", ")) == 6
+    none = run_cli(*args, "--interaction", "none", "--out", str(tmp_path / "none.npz"), "--quiet")
+    assert none.returncode == 0, none.stderr
+    assert load_samples(tmp_path / "none.npz")[2]["report"]["interactions"] == ["none"] * 6
+    assert "kept interactions" not in none.stdout
 
 
 def test_sample_bad_input_is_one_line(trained, tmp_path):
@@ -197,6 +249,7 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
         assert row["penetration_depth_mm"] == pytest.approx(1000 * np.mean(scores["penetration_depth"]), rel=1e-6)
     assert report["articulated_objects"] == [] and "articulated" not in plain  # the test split: one armchair
     assert report["sampling"] == {"steps": 20, "guidance_min_alpha_cumprod": 0.0}  # the smoke recipe names none
+    assert report["interaction_head"] is True  # the smoke recipe has one: open labels are drawn from it
     compare_dir = tmp_path / "report"
     result = run_cli("compare", "--run", f"a={checkpoint}", f"b={checkpoint}", "--data", str(data), "--n", "2",
                      "--split", "train", "--variant", "plain", "--out", str(compare_dir), "--quiet")

@@ -66,6 +66,8 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     chosen = sorted(truth) if objects is None else [o for o in objects if o in truth]
     result = {"checkpoint": str(checkpoint), "data": str(data), "split": split, "n": n, "seed": seed, "body": body_spec,
               "sampling": dataclasses.asdict(model.sampling),  # the model's own steps and guidance onset
+              # the interaction is left open: drawn per sample from the model's head, or dropped without one
+              "interaction_head": model.interaction_head is not None,
               "objects": chosen, "articulated_objects": [o for o in chosen if dataset.object(o).num_joints],
               "variants": {}}
     samples_kept = {}

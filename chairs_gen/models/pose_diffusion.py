@@ -19,10 +19,12 @@ from torch import Tensor, nn
 from chairs_gen.body.params import BodyParams
 from chairs_gen.body.tokens import BodyTokenizer, TokenizerConfig
 from chairs_gen.configs import config_from_dict
+from chairs_gen.data.prepared import MAX_JOINTS
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.models.denoiser import (NO_INTERACTION, Condition, DenoiserConfig, PoseDenoiser, SceneDiffuserConfig,
                                         SceneDiffuserDenoiser)
 from chairs_gen.models.diffusion import NoiseSchedule, cosine_schedule, diffusion_loss, linear_schedule
+from chairs_gen.models.interaction_head import InteractionHead
 from chairs_gen.models.pointnet2 import PointNet2Config, PointNet2Encoder
 
 NETWORKS = ("pose_denoiser", "scenediffuser")
@@ -54,6 +56,9 @@ class PoseDiffusionConfig:
     beta_end: float = 1e-2
     condition_dropout: float = 0.1  # classifier-free guidance: the object/articulation condition
     interaction_dropout: float = 0.3  # the label alone, so it can be left open at sampling
+    # hidden width of p(interaction | object, articulation), from which a label left open at
+    # sampling is drawn (`interaction_head.py`); 0: no head, an open label samples the marginal
+    interaction_head: int = 0
     sampling: dict = field(default_factory=dict)  # SamplingDefaults fields
 
     def __post_init__(self):
@@ -87,6 +92,10 @@ class PoseDiffusion(nn.Module):
             raise ChairsGenError(f"[model.sampling]: steps must lie in [1, {config.steps}] and "
                                  f"guidance_min_alpha_cumprod in [0, 1], got {self.sampling}")
         self.register_buffer("token_valid", tokenizer.valid.clone(), persistent=False)
+        # with fewer than two labels there is nothing to choose between
+        self.interaction_head = (InteractionHead(self.encoder.config.token_dim, MAX_JOINTS, len(interactions),
+                                                 config.interaction_head)
+                                 if config.interaction_head > 0 and len(interactions) > 2 else None)
 
     # ------------------------------------------------------------------ description
     def describe(self) -> dict:
@@ -131,7 +140,19 @@ class PoseDiffusion(nn.Module):
         mask = self.token_valid.expand_as(batch["tokens"])
         loss = diffusion_loss(self.denoiser, schedule, batch["tokens"], condition, mask=mask,
                               t=draws["t"], noise=draws["noise"], drop=draws["drop"])
-        return loss, {}
+        if self.interaction_head is None:
+            return loss, {}
+        head_loss, metrics = self.interaction_head.loss(condition)
+        return loss + head_loss, {"diffusion_loss": loss.detach(), **metrics}
+
+    @torch.no_grad()
+    def draw_interactions(self, batch: dict, generator: torch.Generator | None = None) -> Tensor:
+        """(B,) interaction indices for a batch whose label is left open: drawn from the head's
+        p(interaction | object, articulation), or the "none" index where the model has no head."""
+        n = batch["joint_values"].shape[0]
+        if self.interaction_head is None:
+            return torch.full((n,), NO_INTERACTION, dtype=torch.long)
+        return self.interaction_head.draw(self.condition(batch), generator)
 
     # ------------------------------------------------------------------ sampling
     @torch.no_grad()

@@ -41,23 +41,28 @@ def grid_offsets(count: int, spacing: float) -> np.ndarray:
     return np.array([[(i % columns) * spacing, (i // columns) * spacing, 0.0] for i in range(count)])
 
 
-def score_table(scores: dict[str, np.ndarray]) -> str:
+def score_table(scores: dict[str, np.ndarray], labels: list[str] | None = None) -> str:
+    """A markdown table of the samples' scores, with their interaction labels where given."""
     names = list(scores)
-    lines = ["| sample | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    label_head = " interaction |" if labels else ""
+    lines = ["| sample |" + label_head + " " + " | ".join(names) + " |",
+             "|---" * (len(names) + 1 + bool(labels)) + "|"]
     count = len(next(iter(scores.values()))) if scores else 0
     for i in range(count):
-        lines.append(f"| {i} | " + " | ".join(f"{float(scores[k][i]):.4f}" for k in names) + " |")
+        label = f" {labels[i]} |" if labels else ""
+        lines.append(f"| {i} |{label} " + " | ".join(f"{float(scores[k][i]):.4f}" for k in names) + " |")
     return "\n".join(lines)
 
 
 def log_samples(rec: rr.RecordingStream, obj: ArticulatedObject, states: torch.Tensor, body: BodyModel,
                 params: BodyParams, scores: dict[str, np.ndarray] | None = None, *, overlay: bool = False,
                 spacing: float = 2.0, points: bool = False, trajectory: list[BodyParams] | None = None,
-                title: str = "samples", root: str = "samples", origin=(0.0, 0.0, 0.0), table: bool = True) -> None:
+                title: str = "samples", root: str = "samples", origin=(0.0, 0.0, 0.0), table: bool = True,
+                labels: list[str] | None = None) -> None:
     """Log `params` (K bodies) with `obj` at `states` ((J,) shared or (K, J) per sample) under
     `root`, their scores under `scores/<root>` and, with `table`, a score table as the recording's
     one `score_table` document (the blueprint's text view shows a single document: several sets
-    in one recording log their own summary there instead)."""
+    in one recording log their own summary there instead). `labels`: each sample's interaction."""
     scores = scores or {}
     count = params.batch_size
     states = obj.as_states(states)
@@ -79,6 +84,8 @@ def log_samples(rec: rr.RecordingStream, obj: ArticulatedObject, states: torch.T
         rec.log(f"{cell}/body", rr.Mesh3D(vertex_positions=out.vertices[i].cpu().numpy().astype(np.float32),
                                           triangle_indices=faces, albedo_factor=colors[i]), static=True)
         values = {k: float(v[i]) for k, v in scores.items()}
+        if labels:
+            values["interaction"] = labels[i]
         if values:
             rec.log(f"{cell}/body", rr.AnyValues(**values), static=True)
     for i in range(count):  # scores over the sample timeline: plotted and sortable
@@ -87,7 +94,7 @@ def log_samples(rec: rr.RecordingStream, obj: ArticulatedObject, states: torch.T
             rec.log(f"scores/{root}/{name}", rr.Scalars(float(values[i])))
     rec.reset_time()
     if scores and table:
-        rec.log("score_table", rr.TextDocument(f"## {title}\n\n" + score_table(scores),
+        rec.log("score_table", rr.TextDocument(f"## {title}\n\n" + score_table(scores, labels),
                                                media_type=rr.MediaType.MARKDOWN), static=True)
     for step, step_params in enumerate(trajectory or []):
         rec.set_time("denoising_step", sequence=step)
