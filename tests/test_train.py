@@ -149,8 +149,12 @@ def test_every_shipped_recipe_loads_and_builds(path):
 
         model = build_pose_diffusion(recipe.model, BodyParams.identity(4), ["sit_upright"])
         assert sum(p.numel() for p in model.parameters()) > 10_000
-        if path.name != "smoke.toml":  # the recipes of real models end at noise, as the samplers start
+        # the recipes of our models end at noise, as the samplers start; the smoke run is for tests, and
+        # the SceneDiffuser baseline keeps SceneDiffuser's schedule (it diverges on ours)
+        if path.name not in ("smoke.toml", "diffusion_scenediffuser.toml"):
             assert model.schedule.terminal_snr < 1e-3 and model.sampling.guidance_min_alpha_cumprod > 0
+        if path.name == "diffusion_scenediffuser.toml":
+            assert model.schedule.terminal_snr > 1 and model.sampling.steps == 20
     else:
         from chairs_gen.models.prior import InteractionPrior, PriorConfig
 
