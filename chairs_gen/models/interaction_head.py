@@ -4,8 +4,8 @@ sampling is drawn per sample from what this object affords instead of being drop
 Dropping the label (the denoiser's "none" index, learned by label dropout) samples the pose
 marginal, and the denoiser underweights rare programs there: on the chairs-like test objects one
 null-label draw in 32 stands beside the chair where the data has one in 12. Drawing the label
-first and the pose conditioned on it is the same distribution factored as p(label) p(pose | label)
-and keeps every program at its weight (docs/results.md, 2026-12-17).
+first and the pose conditioned on it is the same distribution factored as p(label | object)
+p(pose | label, object), and keeps every program at its weight (docs/results.md, 2026-12-17).
 
 The head reads the object tokens pooled (mean and max over tokens, so nothing depends on their
 order) and the articulation state; it is trained with cross-entropy on the labelled rows, on
