@@ -144,6 +144,17 @@ def test_the_cli_reports_and_saves_each_samples_interaction(trained, tmp_path):
     assert "kept interactions" not in none.stdout
 
 
+def test_score_table_rows_carry_each_samples_label_and_scores():
+    from chairs_gen.viz.samples import score_table
+
+    scores = {"penetration_depth": np.array([0.01, 0.25]), "contact_value": np.array([0.0, 0.125])}
+    rows = [line.strip("|").split("|") for line in score_table(scores, ["sit_upright", "stand_beside"]).splitlines()]
+    assert [c.strip() for c in rows[0]] == ["sample", "interaction", "penetration_depth", "contact_value"]
+    assert [c.strip() for c in rows[3]] == ["1", "stand_beside", "0.2500", "0.1250"]
+    assert [c.strip() for c in score_table(scores).splitlines()[0].strip("|").split("|")] == [
+        "sample", "penetration_depth", "contact_value"]
+
+
 def test_sample_bad_input_is_one_line(trained, tmp_path):
     data, checkpoint = trained
     cases = [

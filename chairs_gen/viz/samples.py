@@ -44,13 +44,12 @@ def grid_offsets(count: int, spacing: float) -> np.ndarray:
 def score_table(scores: dict[str, np.ndarray], labels: list[str] | None = None) -> str:
     """A markdown table of the samples' scores, with their interaction labels where given."""
     names = list(scores)
-    label_head = " interaction |" if labels else ""
-    lines = ["| sample |" + label_head + " " + " | ".join(names) + " |",
-             "|---" * (len(names) + 1 + bool(labels)) + "|"]
+    columns = (["interaction"] if labels else []) + names
+    lines = ["| sample | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     count = len(next(iter(scores.values()))) if scores else 0
     for i in range(count):
-        label = f" {labels[i]} |" if labels else ""
-        lines.append(f"| {i} |{label} " + " | ".join(f"{float(scores[k][i]):.4f}" for k in names) + " |")
+        cells = ([labels[i]] if labels else []) + [f"{float(scores[k][i]):.4f}" for k in names]
+        lines.append(f"| {i} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
