@@ -13,7 +13,7 @@ from tiny_data import write_tiny_dataset
 
 from chairs_gen.data.prepared import MAX_JOINTS
 from chairs_gen.models.denoiser import Condition
-from chairs_gen.models.interaction_head import InteractionHead
+from chairs_gen.models.interaction_head import InteractionHead, systematic_draw
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -51,6 +51,28 @@ def test_the_head_learns_each_objects_label_frequencies_and_draws_from_them():
     counts = torch.bincount(draws, minlength=5)
     assert counts[0] == 0 and counts[3] < 40 and counts[4] < 40  # never "none"; B's label rare on A
     assert abs(int(counts[1]) - int(counts[2])) < 300  # about half each: binomial sd is 32 per label
+
+
+def test_systematic_draws_hold_each_label_in_proportion_within_a_batch():
+    # 32 candidates of one object with p(stand) = 0.08: independent draws leave it out 7 % of the
+    # time; drawn together, every label appears floor(32 p) or ceil(32 p) times, in every batch
+    p = torch.tensor([0.08, 0.5, 0.0, 0.42])
+    for seed in range(200):
+        counts = torch.bincount(systematic_draw(p.expand(32, -1), torch.Generator().manual_seed(seed)), minlength=4)
+        assert counts.sum() == 32 and counts[2] == 0  # never a label of probability 0
+        assert torch.all((counts >= torch.floor(32 * p)) & (counts <= torch.ceil(32 * p))), (seed, counts)
+    independent = [torch.bincount(torch.multinomial(p, 32, replacement=True, generator=torch.Generator().manual_seed(s)),
+                                  minlength=4) for s in range(200)]
+    assert sum(int(c[0] == 0) for c in independent) > 3  # what the systematic draw prevents
+
+
+def test_each_row_of_a_systematic_draw_keeps_its_own_distribution():
+    # rows with different distributions: the row-wise marginal over seeds is each row's own p
+    p = torch.tensor([[0.2, 0.8, 0.0], [0.0, 0.0, 1.0], [0.5, 0.25, 0.25]])
+    draws = torch.stack([systematic_draw(p, torch.Generator().manual_seed(seed)) for seed in range(4000)])
+    for row in range(3):
+        frequency = torch.bincount(draws[:, row], minlength=3).float() / len(draws)
+        np.testing.assert_allclose(frequency.numpy(), p[row].numpy(), atol=0.025)  # binomial sd <= 0.008
 
 
 def test_the_head_reads_the_articulation_state():

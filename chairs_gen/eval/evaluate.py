@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -76,14 +77,18 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
         for object_id in chosen:
             obj = dataset.object(object_id)
             gt = truth[object_id]
-            picks = np.random.default_rng([seed, len(object_id)]).permutation(len(gt["states"]))[:states_per_object]
+            # the states and the sampling seeds depend on the object's name, so that two objects get
+            # independent draws (the same for every run and variant, which keeps comparisons paired)
+            rng = np.random.default_rng([seed, zlib.crc32(object_id.encode())])
+            picks = rng.permutation(len(gt["states"]))[:states_per_object]
+            sample_seeds = rng.integers(2**31, size=len(picks))
             counts = np.full(len(picks), n // len(picks))
             counts[: n - counts.sum()] += 1
             scores, joints, params = [], [], []
-            for pick, count in zip(picks, counts):
+            for pick, count, sample_seed in zip(picks, counts, sample_seeds):
                 if count == 0:
                     continue
-                settings = SampleSettings(n=int(count), seed=seed + int(pick), **VARIANTS[variant])
+                settings = SampleSettings(n=int(count), seed=int(sample_seed), **VARIANTS[variant])
                 if progress:
                     progress(f"{variant}: {object_id}")
                 samples = sample_interactions(model, body, obj, gt["states"][pick], settings, num_points=num_points,

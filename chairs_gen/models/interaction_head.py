@@ -55,6 +55,24 @@ class InteractionHead(nn.Module):
 
     @torch.no_grad()
     def draw(self, condition: Condition, generator: torch.Generator | None = None) -> Tensor:
-        """(B,) interaction indices (1..num_interactions-1), one draw per sample."""
+        """(B,) interaction indices (1..num_interactions-1), one draw per sample, drawn together
+        (`systematic_draw`): a batch of candidates for one object holds each label in proportion."""
         probabilities = self(condition).float().softmax(-1).cpu()
-        return 1 + torch.multinomial(probabilities, 1, generator=generator)[:, 0]
+        return 1 + systematic_draw(probabilities, generator)
+
+
+def systematic_draw(probabilities: Tensor, generator: torch.Generator | None = None) -> Tensor:
+    """(B,) category indices for (B, K) row probabilities, by systematic sampling (as in a particle
+    filter's resampling): row i reads its inverse CDF at (perm(i) + U) / B, one U for the batch.
+
+    Each row's draw still has exactly its own distribution (perm(i) + U is uniform on [0, B)), but
+    the rows are drawn together: where they share one distribution, every category appears
+    floor(B p) or ceil(B p) times. Independent draws leave a rare program out of a set of samples
+    by chance (p = 0.08 over 32 draws: 7 % of the time, and its poses then go uncovered)."""
+    count = probabilities.shape[0]
+    offset = torch.rand((), generator=generator)
+    positions = (torch.randperm(count, generator=generator) + offset) / count
+    cdf = probabilities.cumsum(-1)
+    cdf = cdf / cdf[:, -1:]  # the last edge exactly 1, whatever the float rounding
+    index = torch.searchsorted(cdf, positions[:, None], right=True)[:, 0]
+    return index.clamp_max(probabilities.shape[1] - 1)
