@@ -34,11 +34,7 @@ def scene_model(tok: BodyTokenizer, **sizes) -> SceneDiffuserDenoiser:
     return SceneDiffuserDenoiser(SceneDiffuserConfig.for_tokenizer(tok, **sizes))
 
 
-def pose_model_with_extent(tok: BodyTokenizer, **sizes) -> PoseDenoiser:
-    return pose_model(tok, use_object_extent=True, **sizes)
-
-
-MODELS = {"pose": pose_model, "pose_extent": pose_model_with_extent, "scene": scene_model}
+MODELS = {"pose": pose_model, "scene": scene_model}
 
 
 def make_condition(seed: int, batch: int = BATCH) -> Condition:
@@ -77,10 +73,10 @@ def ungated(model):
     return model
 
 
-@pytest.fixture(params=["pose", "pose_extent", "scene"])
+@pytest.fixture(params=["pose", "scene"])
 def model(request):
     torch.manual_seed(0)
-    layout = "flat" if request.param == "scene" else "per_joint"  # each network's own layout
+    layout = "per_joint" if request.param == "pose" else "flat"  # each network's own layout
     return ungated(MODELS[request.param](tokenizer(layout))).eval()
 
 
@@ -120,34 +116,6 @@ def test_object_tokens_are_a_set(model):
     unpaired = replaced(condition, object_tokens=condition.object_tokens[:, order])
     change = (model(x_t, t, unpaired) - eps).abs().max()
     assert change > 1e-6 and change > 100 * rounding
-
-
-def test_the_extent_token_reads_the_bounding_box_of_the_centres():
-    torch.manual_seed(0)
-    net = pose_model_with_extent(tokenizer())
-    encoder = net.condition_encoder
-    condition = make_condition(9)
-    keep = torch.zeros(BATCH, dtype=torch.bool)
-    extent_at = encoder.null_tokens.shape[0] + OBJECTS  # after the null and the object tokens
-
-    def extent_tokens(centres):
-        tokens, mask = encoder(replaced(condition, object_centres=centres), keep)
-        assert tokens.shape[1] == extent_at + 1 + JOINTS + 1 and mask[:, extent_at].all()
-        return tokens[:, extent_at]
-
-    centres = condition.object_centres
-    reference = extent_tokens(centres)
-    # a centre strictly inside the box on every axis moves without changing the box ...
-    inside = ((centres > centres.amin(1, keepdim=True)) & (centres < centres.amax(1, keepdim=True))).all(-1)
-    b, i = [int(k) for k in inside.nonzero()[0]]
-    moved = centres.clone()
-    moved[b, i] = (centres[b].amin(0) + centres[b].amax(0)) / 2
-    assert torch.equal(extent_tokens(moved), reference)
-    # ... the farthest one along x widens it, and only that sample's token changes
-    widened = centres.clone()
-    widened[b, centres[b, :, 0].argmax(), 0] += 0.5
-    change = (extent_tokens(widened) - reference).abs().amax(-1)
-    assert change[b] > 1e-4 and (change[torch.arange(BATCH) != b] == 0).all()
 
 
 def test_masked_joints_do_not_matter(model):
@@ -236,8 +204,8 @@ def dead_by_design(model, name: str) -> bool:
     return model.config.num_tokens == 1 and ("self_attention.query" in name or "attn1.query" in name)
 
 
-@pytest.mark.parametrize("name,layout", [("pose", "per_joint"), ("pose", "flat"), ("pose_extent", "per_joint"),
-                                         ("scene", "flat"), ("scene", "per_joint")])
+@pytest.mark.parametrize("name,layout", [("pose", "per_joint"), ("pose", "flat"), ("scene", "flat"),
+                                         ("scene", "per_joint")])
 def test_gradients_reach_every_parameter(name, layout):
     torch.manual_seed(0)
     net = MODELS[name](tokenizer(layout)).train()

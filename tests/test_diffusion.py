@@ -20,6 +20,7 @@ from chairs_gen.models.diffusion import (
     DDIMSampler,
     DDPMSampler,
     DiffusionError,
+    EpsilonFromV,
     LowNoiseGuidance,
     NoiseSchedule,
     PhysicsGuidance,
@@ -30,6 +31,20 @@ from chairs_gen.models.diffusion import (
 
 MU, S = 0.7, 0.4
 SHAPE = (20000, 4)  # 80k independent scalar samples: the mean's standard error is ~S / 283
+
+
+def gaussian_v_oracle(schedule: NoiseSchedule, mu: float = MU, s: float = S):
+    """E[v | x_t] for v = sqrt(abar) eps - sqrt(1 - abar) x0, from Gaussian conditioning:
+    E[x0 | x_t] = mu + sqrt(abar) s^2 (x_t - sqrt(abar) mu) / (abar s^2 + 1 - abar)."""
+    abar = schedule.alphas_cumprod.double()
+    eps_oracle = gaussian_oracle(schedule, mu, s)
+
+    def v_model(x_t, t, condition, **kwargs):
+        a = abar[t].reshape(-1, *([1] * (x_t.ndim - 1)))
+        x0 = mu + a.sqrt() * s**2 * (x_t.double() - a.sqrt() * mu) / (a * s**2 + 1 - a)
+        return (a.sqrt() * eps_oracle(x_t, t, condition).double() - (1 - a).sqrt() * x0).float()
+
+    return v_model
 
 
 def gaussian_oracle(schedule: NoiseSchedule, mu: float = MU, s: float = S):
@@ -517,6 +532,42 @@ def test_diffusion_loss_oracle_beats_trivial_predictors():
     assert oracle_loss == pytest.approx(expected, abs=0.02) and oracle_loss < 0.5 * zero
     # a biased predictor does worse than the oracle on the same draws
     assert loss(lambda x, t, c: oracle(x, t, c) + 0.3, 21) > oracle_loss + 0.05
+
+
+def test_a_v_network_through_epsilon_from_v_samples_the_data_distribution():
+    # on the default recipe's schedule (betas to 0.2: abar_T ~ 4e-5), where eps -> x0 divides by
+    # sqrt(abar): the conversion must not lose the data there
+    schedule = linear_schedule(100, 1e-4, 0.2)
+    assert schedule.alphas_cumprod[-1] < 1e-4
+    for sampler, eta in [(DDIMSampler(schedule, steps=20, eta=0.0), 0.0), (DDPMSampler(schedule), 1.0)]:
+        x = sampler.sample(EpsilonFromV(gaussian_v_oracle(schedule), schedule), SHAPE, None,
+                           generator=torch.Generator().manual_seed(7)).x0
+        assert_moments(x, *exact_output_moments(schedule, sampler.timesteps.tolist(), eta=eta))
+    # and the wrapped v-oracle is the eps-oracle
+    x_t, t = torch.randn(64, 4, generator=torch.Generator().manual_seed(8)), torch.arange(64) % 100
+    torch.testing.assert_close(EpsilonFromV(gaussian_v_oracle(schedule), schedule)(x_t, t, None),
+                               gaussian_oracle(schedule)(x_t, t, None), atol=1e-5, rtol=1e-5)
+
+
+def test_the_v_loss_of_the_v_oracle_is_the_posterior_variance_of_v():
+    schedule = cosine_schedule(100)
+    generator = torch.Generator().manual_seed(22)
+    x0 = MU + S * torch.randn(4096, 6, generator=generator)
+
+    def loss(model, prediction):
+        return diffusion_loss(model, schedule, x0, None, generator=torch.Generator().manual_seed(23),
+                              prediction=prediction).item()
+
+    # Var(v | x_t) = Var(eps | x_t) / abar = S^2 / (abar S^2 + 1 - abar): S^2 at pure noise (v = -x0), 1 at none
+    abar = _abar64(schedule)
+    expected = np.mean(S**2 / (abar * S**2 + 1 - abar))
+    v_loss = loss(gaussian_v_oracle(schedule), "v")
+    assert v_loss == pytest.approx(expected, abs=0.02)
+    # the eps-oracle is the wrong target for a v loss, and the v-oracle for an eps loss
+    assert loss(gaussian_oracle(schedule), "v") > v_loss + 0.1
+    assert loss(gaussian_v_oracle(schedule), "epsilon") > loss(gaussian_oracle(schedule), "epsilon") + 0.1
+    with pytest.raises(DiffusionError, match="prediction"):
+        loss(gaussian_oracle(schedule), "x0")
 
 
 def test_diffusion_loss_mask_and_condition_dropout():

@@ -184,6 +184,22 @@ def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
         build_pose_diffusion({**table, "sampling": {"steps": 10_000}}, BodyParams.identity(4), ["sit_upright"])
 
 
+def test_the_prediction_type_is_part_of_the_model():
+    from chairs_gen.body.params import BodyParams
+    from chairs_gen.models.diffusion import EpsilonFromV
+    from chairs_gen.models.pose_diffusion import PoseDiffusion, build_pose_diffusion
+    from chairs_gen.train.config import load_recipe
+
+    table = load_recipe(ROOT / "training" / "smoke.toml").model
+    plain = build_pose_diffusion(table, BodyParams.identity(4), ["sit_upright"])
+    assert plain.config.prediction == "epsilon" and plain.eps_model() is plain.denoiser
+    v_model = build_pose_diffusion({**table, "prediction": "v"}, BodyParams.identity(4), ["sit_upright"])
+    rebuilt = PoseDiffusion.from_description(v_model.describe())  # what a checkpoint's config.json gives back
+    assert rebuilt.config.prediction == "v" and isinstance(rebuilt.eps_model(), EpsilonFromV)
+    with pytest.raises(ChairsGenError, match="unknown prediction 'x0'"):
+        build_pose_diffusion({**table, "prediction": "x0"}, BodyParams.identity(4), ["sit_upright"])
+
+
 def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
     from chairs_gen.eval.prior import evaluate_prior
     from chairs_gen.models.prior import InteractionPrior

@@ -19,11 +19,7 @@ padded entries of the input are ignored, so the noise there never matters.
   with self-attention and cross-attention to the scene tokens.
 
 Condition tokens (`ConditionEncoder`, shared by both) are one set that cross-attention reads:
-    [null tokens (K)] [object tokens (M) + centre encoding] [extent (1)] [articulation tokens (J)] [interaction (1)]
-The extent token (`use_object_extent`) is an MLP of the bounding box of the object tokens' centres
-(min and max per axis). Attention reads the tokens one by one, and an extent is a max over them:
-without it the model placed a standing body at the same spot beside a sofa as beside an armchair
-(docs/results.md, 2026-12-17).
+    [null tokens (K)] [object tokens (M) + centre encoding] [articulation tokens (J)] [interaction (1)]
 An articulation token is an embedding of the joint's value plus one of its type; padded joints
 (`joint_mask` False) are masked out of the attention. Classifier-free guidance: where
 `drop_condition` is True the object and articulation tokens are masked out (and zeroed, so nothing
@@ -233,18 +229,17 @@ class PerTypeLinear(nn.Module):
 
 
 class ConditionEncoder(nn.Module):
-    """A `Condition` -> context tokens (B, K + M [+ 1] [+ J] [+ 1], width) and their attention mask.
+    """A `Condition` -> context tokens (B, K + M [+ J] [+ 1], width) and their attention mask.
 
     Object tokens are projected to `width` (or used as they are: `project_objects=False`, then
-    width must equal object_dim), plus an MLP encoding of their centres; `use_object_extent` adds one
-    token of the centres' bounding box (module docstring). Articulation tokens: an
+    width must equal object_dim), plus an MLP encoding of their centres. Articulation tokens: an
     MLP of the joint value plus a joint-type embedding. One interaction-label token. K learned null
     tokens stand in for the object and articulation where the condition is dropped (see the
     module docstring). Nothing depends on the order of the object or articulation tokens.
     """
 
     def __init__(self, width: int, object_dim: int, *, project_objects: bool = True,
-                 use_object_centres: bool = True, use_object_extent: bool = False, use_articulation: bool = True,
+                 use_object_centres: bool = True, use_articulation: bool = True,
                  num_joint_types: int = len(JOINT_TYPE_CODES), use_interaction: bool = True,
                  num_interactions: int = 32, null_tokens: int = 4):
         super().__init__()
@@ -256,8 +251,6 @@ class ConditionEncoder(nn.Module):
         self.object_proj = nn.Linear(object_dim, width) if project_objects else nn.Identity()
         self.centre_mlp = (nn.Sequential(nn.Linear(3, width), nn.SiLU(), nn.Linear(width, width))
                            if use_object_centres else None)
-        self.extent_mlp = (nn.Sequential(nn.Linear(6, width), nn.SiLU(), nn.Linear(width, width))
-                           if use_object_extent else None)
         self.joint_value_mlp = (nn.Sequential(nn.Linear(1, width), nn.SiLU(), nn.Linear(width, width))
                                 if use_articulation else None)
         self.joint_type_embedding = nn.Embedding(num_joint_types, width) if use_articulation else None
@@ -280,13 +273,6 @@ class ConditionEncoder(nn.Module):
             objects = objects + self.centre_mlp(torch.where(keep[:, None, None], condition.object_centres, 0))
         parts = [self.null_tokens.to(objects.dtype).expand(batch, -1, -1), objects]
         masks = [drop[:, None].expand(-1, self.null_tokens.shape[0]), keep[:, None].expand(-1, n_objects)]
-        if self.extent_mlp is not None:
-            if condition.object_centres is None:
-                raise ChairsGenError("this network encodes the object's extent: give Condition.object_centres")
-            centres = condition.object_centres
-            extent = torch.cat([centres.amin(1), centres.amax(1)], -1)
-            parts.append(self.extent_mlp(torch.where(keep[:, None], extent, 0))[:, None].to(objects.dtype))
-            masks.append(keep[:, None])
 
         if self.joint_value_mlp is not None:
             present = condition.joint_mask & keep[:, None]
@@ -380,7 +366,6 @@ class DenoiserConfig(TokenLayout):
     dropout: float = 0.0
     object_dim: int = 256  # the object encoder's token width
     use_object_centres: bool = True
-    use_object_extent: bool = False  # one context token of the object's bounding box (module docstring)
     use_articulation: bool = True
     num_joint_types: int = len(JOINT_TYPE_CODES)
     use_interaction: bool = True
@@ -447,9 +432,9 @@ class PoseDenoiser(nn.Module):
         self.time_mlp = nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
         self.condition_encoder = ConditionEncoder(
             width, config.object_dim, use_object_centres=config.use_object_centres,
-            use_object_extent=config.use_object_extent, use_articulation=config.use_articulation,
-            num_joint_types=config.num_joint_types, use_interaction=config.use_interaction,
-            num_interactions=config.num_interactions, null_tokens=config.null_tokens)
+            use_articulation=config.use_articulation, num_joint_types=config.num_joint_types,
+            use_interaction=config.use_interaction, num_interactions=config.num_interactions,
+            null_tokens=config.null_tokens)
         # The condition tokens come from different sources at different scales: one norm for all.
         self.context_norm = nn.LayerNorm(width)
         self.blocks = nn.ModuleList(DenoiserBlock(config) for _ in range(config.depth))

@@ -11,7 +11,14 @@ The pieces are independent of the network, in the manner of `diffusers` schedule
 - Samplers (`DDPMSampler`, `DDIMSampler`) share `sample(eps_model, shape, condition, ...)` and
   return a `SampleResult`. `ClassifierFreeGuidance` wraps a network into another eps_model;
   `PhysicsGuidance` is the optional `guidance` hook of `sample`.
-- `diffusion_loss` is the epsilon-prediction MSE used in training.
+- `diffusion_loss` is the MSE used in training, against the noise (epsilon prediction, DDPM's)
+  or against v = sqrt(abar_t) eps - sqrt(1 - abar_t) x0 (`prediction="v"`, Salimans & Ho 2022).
+  A v-network enters the samplers through `EpsilonFromV`, which makes it an eps_model.
+  Why v: with eps prediction the loss weighs the implied x0 error by the SNR, so where the
+  schedule reaches noise (the default recipe's) the steps that decide the body's placement are
+  barely trained, and x0 = (x_t - sqrt(1 - abar) eps) / sqrt(abar) amplifies the network's error
+  there by 1 / sqrt(abar) (Lin et al. 2024, "Common diffusion noise schedules and sample steps are
+  flawed"). The v loss weighs the x0 error by SNR + 1, at least 1 at every step.
 
 Step indices follow DDPM's code: `t = 0` is the first noising step, `x_t` has been noised `t + 1`
 times, and sampling runs `t = steps-1, ..., 0`, ending at the data.
@@ -41,8 +48,10 @@ __all__ = [
     "NoiseSchedule", "linear_schedule", "cosine_schedule",
     "EpsModel", "Guidance", "ClassifierFreeGuidance", "PhysicsGuidance", "LowNoiseGuidance",
     "SampleResult", "Sampler", "DDPMSampler", "DDIMSampler",
-    "diffusion_loss", "DiffusionError",
+    "diffusion_loss", "PREDICTIONS", "EpsilonFromV", "DiffusionError",
 ]
+
+PREDICTIONS = ("epsilon", "v")  # what a network predicts: the noise, or v (see the module docstring)
 
 
 class DiffusionError(ChairsGenError):
@@ -292,6 +301,36 @@ class ClassifierFreeGuidance:
             eps = self.eps_model(torch.cat([x_t, x_t]), torch.cat([t, t]), doubled, drop_condition=drop)
             eps_cond, eps_uncond = eps[:batch], eps[batch:]
         return eps_uncond + self.scale * (eps_cond - eps_uncond)
+
+
+# --------------------------------------------------------------------------------------------------
+# What the network predicts
+
+
+class EpsilonFromV:
+    """A v-prediction network as an eps_model: eps = sqrt(abar_t) v + sqrt(1 - abar_t) x_t.
+
+    (From x_t = sqrt(abar) x0 + sqrt(1 - abar) eps and v = sqrt(abar) eps - sqrt(1 - abar) x0.)
+    Keyword arguments (`drop_condition`) pass through, so `ClassifierFreeGuidance` can wrap it: the
+    conversion is affine in v for a given x_t, so guiding v or eps is the same."""
+
+    def __init__(self, v_model: Callable[..., Tensor], schedule: NoiseSchedule):
+        self.v_model, self.schedule = v_model, schedule
+
+    def __repr__(self) -> str:
+        return f"EpsilonFromV({self.v_model!r})"
+
+    def __call__(self, x_t: Tensor, t: Tensor, condition: Any, **kwargs) -> Tensor:
+        v = self.v_model(x_t, t, condition, **kwargs)
+        schedule = self.schedule.to(x_t.device)
+        return (_per_sample(schedule.sqrt_alphas_cumprod, t, x_t) * v
+                + _per_sample(schedule.sqrt_one_minus_alphas_cumprod, t, x_t) * x_t)
+
+
+def v_target(schedule: NoiseSchedule, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
+    """v = sqrt(abar_t) noise - sqrt(1 - abar_t) x0, what a v-prediction network is trained on."""
+    return (_per_sample(schedule.sqrt_alphas_cumprod, t, x0) * noise
+            - _per_sample(schedule.sqrt_one_minus_alphas_cumprod, t, x0) * x0)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -578,8 +617,9 @@ class DDIMSampler(Sampler):
 def diffusion_loss(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0: Tensor, condition: Any,
                    generator: torch.Generator | None = None, mask: Tensor | None = None,
                    condition_dropout: float = 0.0, *, t: Tensor | None = None, noise: Tensor | None = None,
-                   drop: Tensor | None = None) -> Tensor:
-    """Epsilon-prediction MSE at uniformly drawn steps (DDPM's simple loss; SceneDiffuser's 'l2').
+                   drop: Tensor | None = None, prediction: str = "epsilon") -> Tensor:
+    """The MSE of the network's prediction at uniformly drawn steps: of the noise (`prediction=
+    "epsilon"`, DDPM's simple loss, SceneDiffuser's 'l2') or of v (`"v"`, module docstring).
 
     mask: weights (bool or float) over the leading dims of x0 (e.g. (B, T) tokens of (B, T, D)
     data, or all of x0's dims); the loss is the weighted mean of the squared errors.
@@ -590,6 +630,8 @@ def diffusion_loss(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0
     """
     if not 0.0 <= condition_dropout <= 1.0:
         raise DiffusionError(f"condition_dropout must lie in [0, 1], got {condition_dropout}")
+    if prediction not in PREDICTIONS:
+        raise DiffusionError(f"unknown prediction {prediction!r}; choose one of {', '.join(PREDICTIONS)}")
     batch = x0.shape[0]
     device = x0.device
     if t is None and generator is None:
@@ -602,12 +644,13 @@ def diffusion_loss(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0
     if drop is None and condition_dropout > 0:
         drop = _rand((batch,), generator, device) < condition_dropout
     if drop is not None:
-        eps = eps_model(x_t, t, condition, drop_condition=drop)
+        output = eps_model(x_t, t, condition, drop_condition=drop)
     else:
-        eps = eps_model(x_t, t, condition)
-    if eps.shape != x0.shape:
-        raise ValueError(f"eps_model returned shape {tuple(eps.shape)} for x of shape {tuple(x0.shape)}")
-    squared_error = (eps.float() - noise.float()) ** 2
+        output = eps_model(x_t, t, condition)
+    if output.shape != x0.shape:
+        raise ValueError(f"the network returned shape {tuple(output.shape)} for x of shape {tuple(x0.shape)}")
+    target = noise if prediction == "epsilon" else v_target(schedule, x0, t, noise)
+    squared_error = (output.float() - target.float()) ** 2
     if mask is None:
         return squared_error.mean()
     if tuple(mask.shape) != tuple(x0.shape[:mask.ndim]):

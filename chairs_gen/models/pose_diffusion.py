@@ -23,7 +23,8 @@ from chairs_gen.data.prepared import MAX_JOINTS
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.models.denoiser import (NO_INTERACTION, Condition, DenoiserConfig, PoseDenoiser, SceneDiffuserConfig,
                                         SceneDiffuserDenoiser)
-from chairs_gen.models.diffusion import NoiseSchedule, cosine_schedule, diffusion_loss, linear_schedule
+from chairs_gen.models.diffusion import (PREDICTIONS, EpsilonFromV, NoiseSchedule, cosine_schedule, diffusion_loss,
+                                       linear_schedule)
 from chairs_gen.models.interaction_head import InteractionHead
 from chairs_gen.models.pointnet2 import PointNet2Config, PointNet2Encoder
 
@@ -54,6 +55,9 @@ class PoseDiffusionConfig:
     steps: int = 100
     beta_start: float = 1e-4
     beta_end: float = 1e-2
+    # what the denoiser predicts: "epsilon" (DDPM's, SceneDiffuser's) or "v", which trains the
+    # noisy steps where the body is placed (diffusion.py's module docstring)
+    prediction: str = "epsilon"
     condition_dropout: float = 0.1  # classifier-free guidance: the object/articulation condition
     interaction_dropout: float = 0.3  # the label alone, so it can be left open at sampling
     # hidden width of p(interaction | object, articulation), from which a label left open at
@@ -66,6 +70,8 @@ class PoseDiffusionConfig:
             raise ChairsGenError(f"unknown network {self.network!r}; choose one of {', '.join(NETWORKS)}")
         if self.schedule not in SCHEDULES:
             raise ChairsGenError(f"unknown schedule {self.schedule!r}; choose one of {', '.join(SCHEDULES)}")
+        if self.prediction not in PREDICTIONS:
+            raise ChairsGenError(f"unknown prediction {self.prediction!r}; choose one of {', '.join(PREDICTIONS)}")
 
 
 def make_schedule(config: PoseDiffusionConfig) -> NoiseSchedule:
@@ -139,7 +145,8 @@ class PoseDiffusion(nn.Module):
         schedule = self.schedule.to(batch["tokens"].device)
         mask = self.token_valid.expand_as(batch["tokens"])
         loss = diffusion_loss(self.denoiser, schedule, batch["tokens"], condition, mask=mask,
-                              t=draws["t"], noise=draws["noise"], drop=draws["drop"])
+                              t=draws["t"], noise=draws["noise"], drop=draws["drop"],
+                              prediction=self.config.prediction)
         if self.interaction_head is None:
             return loss, {}
         head_loss, metrics = self.interaction_head.loss(condition)
@@ -155,6 +162,10 @@ class PoseDiffusion(nn.Module):
         return self.interaction_head.draw(self.condition(batch), generator)
 
     # ------------------------------------------------------------------ sampling
+    def eps_model(self):
+        """The denoiser as the samplers' eps_model (a v-prediction one through `EpsilonFromV`)."""
+        return self.denoiser if self.config.prediction == "epsilon" else EpsilonFromV(self.denoiser, self.schedule)
+
     @torch.no_grad()
     def sample(self, batch: dict, sampler, *, cfg_scale: float = 1.0, guidance=None, generator=None,
                record_trajectory: bool = False):
@@ -163,7 +174,8 @@ class PoseDiffusion(nn.Module):
         from chairs_gen.models.diffusion import ClassifierFreeGuidance
 
         condition = self.condition(batch)
-        eps_model = self.denoiser if cfg_scale == 1.0 else ClassifierFreeGuidance(self.denoiser, cfg_scale)
+        eps_model = self.eps_model()
+        eps_model = eps_model if cfg_scale == 1.0 else ClassifierFreeGuidance(eps_model, cfg_scale)
         shape = (condition.batch_size, self.tokenizer.num_tokens, self.tokenizer.token_dim)
         result = sampler.sample(eps_model, shape, condition, generator=generator, guidance=guidance,
                                 record_trajectory=record_trajectory)
