@@ -196,6 +196,18 @@ def test_predict_x0_inverts_q_sample():
     torch.testing.assert_close(schedule.predict_x0(x_t, t, noise), x0, atol=2e-4, rtol=1e-4)
 
 
+def test_eps_from_v_recovers_the_noise_of_v_target_at_every_step():
+    # every step of the recipe's schedule, the last (abar 2e-5) included: v carries x0 and the noise
+    schedule = linear_schedule(100, 1e-4, 0.2)
+    generator = torch.Generator().manual_seed(3)
+    x0 = torch.randn(200, 5, generator=generator)
+    t = torch.arange(200) % 100
+    noise = torch.randn(x0.shape, generator=generator)
+    x_t = schedule.q_sample(x0, t, noise)
+    torch.testing.assert_close(schedule.eps_from_v(x_t, t, schedule.v_target(x0, t, noise)), noise,
+                               atol=1e-5, rtol=1e-5)
+
+
 @pytest.mark.parametrize("make_schedule", [linear_schedule, lambda: cosine_schedule(40)])
 def test_posterior_equals_gaussian_conditioning(make_schedule):
     """q(x_{t-1} | x_t, x0) from the joint of (x_{t-1}, x_t) given x0:

@@ -198,6 +198,16 @@ class NoiseSchedule:
         return (_per_sample(self.sqrt_recip_alphas_cumprod, t, x_t) * x_t
                 - _per_sample(self.sqrt_recipm1_alphas_cumprod, t, x_t) * eps)
 
+    def v_target(self, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
+        """v = sqrt(abar_t) noise - sqrt(1 - abar_t) x0, what a v-prediction network is trained on."""
+        return (_per_sample(self.sqrt_alphas_cumprod, t, x0) * noise
+                - _per_sample(self.sqrt_one_minus_alphas_cumprod, t, x0) * x0)
+
+    def eps_from_v(self, x_t: Tensor, t: Tensor, v: Tensor) -> Tensor:
+        """The noise a predicted v stands for: eps = sqrt(abar_t) v + sqrt(1 - abar_t) x_t."""
+        return (_per_sample(self.sqrt_alphas_cumprod, t, x_t) * v
+                + _per_sample(self.sqrt_one_minus_alphas_cumprod, t, x_t) * x_t)
+
     def posterior(self, x0: Tensor, x_t: Tensor, t: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """q(x_{t-1} | x_t, x0) = N(mean, variance): (mean, variance, clipped log variance).
 
@@ -321,16 +331,9 @@ class EpsilonFromV:
         return f"EpsilonFromV({self.v_model!r})"
 
     def __call__(self, x_t: Tensor, t: Tensor, condition: Any, **kwargs) -> Tensor:
-        v = self.v_model(x_t, t, condition, **kwargs)
-        schedule = self.schedule.to(x_t.device)
-        return (_per_sample(schedule.sqrt_alphas_cumprod, t, x_t) * v
-                + _per_sample(schedule.sqrt_one_minus_alphas_cumprod, t, x_t) * x_t)
-
-
-def v_target(schedule: NoiseSchedule, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
-    """v = sqrt(abar_t) noise - sqrt(1 - abar_t) x0, what a v-prediction network is trained on."""
-    return (_per_sample(schedule.sqrt_alphas_cumprod, t, x0) * noise
-            - _per_sample(schedule.sqrt_one_minus_alphas_cumprod, t, x0) * x0)
+        if self.schedule.device != x_t.device:  # moved once, not at every step
+            self.schedule = self.schedule.to(x_t.device)
+        return self.schedule.eps_from_v(x_t, t, self.v_model(x_t, t, condition, **kwargs))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -649,7 +652,7 @@ def diffusion_loss(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0
         output = eps_model(x_t, t, condition)
     if output.shape != x0.shape:
         raise ValueError(f"the network returned shape {tuple(output.shape)} for x of shape {tuple(x0.shape)}")
-    target = noise if prediction == "epsilon" else v_target(schedule, x0, t, noise)
+    target = noise if prediction == "epsilon" else schedule.v_target(x0, t, noise)
     squared_error = (output.float() - target.float()) ** 2
     if mask is None:
         return squared_error.mean()
