@@ -517,7 +517,11 @@ def build_parser() -> argparse.ArgumentParser:
     synth = dsub.add_parser("synth", help="generate a synthetic interaction dataset (resumable)",
                             description="Generate a synthetic interaction dataset with a recipe; completed "
                                         "object shards are kept, so an interrupted run resumes.")
-    synth.add_argument("--recipe", required=True, choices=["chairs-like", "couch-like"])
+    # the names of chairs_gen.data.RECIPES, spelled out so that --help does not import torch
+    synth.add_argument("--recipe", required=True, choices=["chairs-like", "couch-like", "articulated-test"],
+                       help="chairs-like: 60 procedural objects split 70/10/20 (the default dataset); "
+                            "couch-like: 4 rigid objects, all for training; articulated-test: 16 articulated "
+                            "objects no chairs-like dataset of the same seed holds, all for testing")
     synth.add_argument("--out", required=True, help="output folder")
     synth.add_argument("--objects", type=_positive_int, help="number of objects (recipe default)")
     synth.add_argument("--per-object", type=_positive_int, help="interactions per object (recipe default)")

@@ -98,6 +98,21 @@ def test_chairs_like_split_is_by_object_70_10_20():
     assert (splits.count("train"), splits.count("val"), splits.count("test")) == (14, 2, 4)
 
 
+def test_articulated_test_holds_only_articulated_objects_no_chairs_like_set_has():
+    from chairs_gen.cli import build_parser
+    from chairs_gen.data.recipes import RECIPES, _objects
+
+    held_out = _objects(RECIPES["articulated-test"], 16, seed=0)
+    assert len(held_out) == 16 and all(obj.num_joints > 0 and split == "test" for obj, split in held_out)
+    assert len({obj.family for obj, _ in held_out}) >= 6  # every family that can move, not one of them
+    chairs_like = {obj.name for obj, _ in _objects(RECIPES["chairs-like"], 60, seed=0)}
+    assert not chairs_like & {obj.name for obj, _ in held_out}
+    # the CLI's spelled-out recipe names are the recipes
+    synth = build_parser()._subparsers._group_actions[0].choices["data"]._subparsers._group_actions[0].choices["synth"]
+    recipe = next(a for a in synth._actions if a.dest == "recipe")
+    assert sorted(recipe.choices) == sorted(RECIPES)
+
+
 class FixedYieldSynth:
     """Stands in for `Synthesizer`: every program converges at its own fixed rate (no solving)."""
 

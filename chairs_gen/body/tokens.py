@@ -49,6 +49,11 @@ class BodyTokenizer:
             types, widths = [ROTATION], [self.token_dim]
         self.token_types = torch.tensor(types, dtype=torch.long)
         self.valid = torch.arange(self.token_dim)[None, :] < torch.tensor(widths)[:, None]  # (T, D)
+        self.translation = torch.zeros(self.num_tokens, self.token_dim, dtype=torch.bool)  # (T, D): transl's entries
+        if config.layout == "per_joint":
+            self.translation[self.num_rotations, :3] = True
+        else:
+            self.translation[0, 6 * self.num_rotations: 6 * self.num_rotations + 3] = True
         self.mean = torch.zeros(self.num_tokens, self.token_dim) if mean is None else mean.float()
         self.std = torch.ones(self.num_tokens, self.token_dim) if std is None else std.float()
 

@@ -1,6 +1,8 @@
 """Synthetic dataset recipes: `chairs-like` (many procedural objects, a third or more articulated,
-split by object 70/10/20 as the CHAIRS paper) and `couch-like` (4 rigid objects, three chairs and a
-sofa, the same number of interactions: the contrast the paper draws with COUCH).
+split by object 70/10/20 as the CHAIRS paper), `couch-like` (4 rigid objects, three chairs and a
+sofa, the same number of interactions: the contrast the paper draws with COUCH) and
+`articulated-test` (articulated objects only, all for testing: the paper's experiment compares
+on articulated objects, of which the chairs-like test split holds only a few).
 
 Generation is per object: its applicable programs share the object's budget of interactions and
 are solved together in mixed batches, asking each program for as many attempts as its yield so far
@@ -46,9 +48,14 @@ class Recipe:
 RECIPES = {
     "chairs-like": Recipe("chairs-like", 60, 200, "procedural objects of every family, split by object 70/10/20"),
     "couch-like": Recipe("couch-like", 4, 3000, "4 rigid objects (three chairs and a sofa), all for training"),
+    "articulated-test": Recipe("articulated-test", 16, 100, "articulated procedural objects, all for testing"),
 }
 # COUCH-like objects: rigid variants, found by seed (family, seed, index) so they are always the same
 COUCH_LIKE = (("dining_chair", 0, 0), ("armchair", 0, 0), ("lounge_chair", 0, 1), ("sofa", 0, 0))
+# articulated-test objects are drawn from this index on (the families in turn, the rigid ones
+# skipped), far past the chairs-like recipe's indices 0..objects-1, so that with the same seed no
+# object is one a chairs-like model trained on
+HELD_OUT_INDEX = 10_000
 
 
 def _objects(recipe: Recipe, count: int, seed: int) -> list[tuple[object, str]]:
@@ -59,9 +66,23 @@ def _objects(recipe: Recipe, count: int, seed: int) -> list[tuple[object, str]]:
             if obj.num_joints:
                 raise AssertionError(f"{obj.name} should be rigid")
         return [(obj, "train") for obj in objects]
+    if recipe.name == "articulated-test":
+        return [(obj, "test") for obj in _articulated_objects(count, seed)]
     objects = list(generate_objects(count, seed))
     split = split_by_object([obj.name for obj in objects], seed)
     return [(obj, split[obj.name]) for obj in objects]
+
+
+def _articulated_objects(count: int, seed: int) -> list:
+    """The first `count` articulated objects from `HELD_OUT_INDEX` on, the families in turn."""
+    families = sorted(FAMILIES)
+    objects, index = [], HELD_OUT_INDEX
+    while len(objects) < count:
+        obj = generate_object(families[index % len(families)], seed, index)
+        if obj.num_joints:
+            objects.append(obj)
+        index += 1
+    return objects
 
 
 def _generate_for_object(synth: Synthesizer, obj, per_object: int, seed: int) -> dict[str, np.ndarray]:

@@ -63,6 +63,9 @@ class PoseDiffusionConfig:
     # hidden width of p(interaction | object, articulation), from which a label left open at
     # sampling is drawn (`interaction_head.py`); 0: no head, an open label samples the marginal
     interaction_head: int = 0
+    # the loss weight of the body translation's 3 entries against each other entry's 1: with 145
+    # entries, placement (where the body stands beside a sofa or an armchair) is 2 % of the loss
+    translation_weight: float = 1.0
     sampling: dict = field(default_factory=dict)  # SamplingDefaults fields
 
     def __post_init__(self):
@@ -72,6 +75,8 @@ class PoseDiffusionConfig:
             raise ChairsGenError(f"unknown schedule {self.schedule!r}; choose one of {', '.join(SCHEDULES)}")
         if self.prediction not in PREDICTIONS:
             raise ChairsGenError(f"unknown prediction {self.prediction!r}; choose one of {', '.join(PREDICTIONS)}")
+        if not self.translation_weight > 0:
+            raise ChairsGenError(f"translation_weight must be > 0, got {self.translation_weight}")
 
 
 def make_schedule(config: PoseDiffusionConfig) -> NoiseSchedule:
@@ -97,7 +102,9 @@ class PoseDiffusion(nn.Module):
         if not 1 <= self.sampling.steps <= config.steps or not 0.0 <= self.sampling.guidance_min_alpha_cumprod <= 1.0:
             raise ChairsGenError(f"[model.sampling]: steps must lie in [1, {config.steps}] and "
                                  f"guidance_min_alpha_cumprod in [0, 1], got {self.sampling}")
-        self.register_buffer("token_valid", tokenizer.valid.clone(), persistent=False)
+        # the loss weight of each token entry: 0 for padding, translation_weight for transl, else 1
+        loss_weights = tokenizer.valid.float() + (config.translation_weight - 1.0) * tokenizer.translation.float()
+        self.register_buffer("loss_weights", loss_weights, persistent=False)
         # with fewer than two labels there is nothing to choose between
         self.interaction_head = (InteractionHead(self.encoder.config.token_dim, MAX_JOINTS, len(interactions),
                                                  config.interaction_head)
@@ -143,7 +150,7 @@ class PoseDiffusion(nn.Module):
     def forward(self, batch: dict, draws: dict[str, Tensor]) -> tuple[Tensor, dict]:
         condition = self.condition(batch, draws["interaction_drop"])
         schedule = self.schedule.to(batch["tokens"].device)
-        mask = self.token_valid.expand_as(batch["tokens"])
+        mask = self.loss_weights.expand_as(batch["tokens"])
         loss = diffusion_loss(self.denoiser, schedule, batch["tokens"], condition, mask=mask,
                               t=draws["t"], noise=draws["noise"], drop=draws["drop"],
                               prediction=self.config.prediction)
