@@ -200,34 +200,35 @@ def test_the_prediction_type_is_part_of_the_model():
         build_pose_diffusion({**table, "prediction": "x0"}, BodyParams.identity(4), ["sit_upright"])
 
 
-def test_the_translation_weight_scales_the_placement_error_alone():
-    from chairs_gen.body.params import BodyParams
-    from chairs_gen.models.diffusion import diffusion_loss
-    from chairs_gen.models.pose_diffusion import build_pose_diffusion
+def test_the_translation_weight_scales_the_placement_error_alone(tiny):
     from chairs_gen.train.config import load_recipe
+    from chairs_gen.train.tasks import DiffusionTask
 
-    table = load_recipe(ROOT / "training" / "smoke.toml").model
-    params = BodyParams.identity(2)
-    moved = BodyParams.identity(2)
-    moved.transl += torch.tensor([0.3, -0.2, 0.1])
     for layout in ("per_joint", "flat"):
-        model = build_pose_diffusion({**table, "tokenizer": {"layout": layout}, "translation_weight": 4.0},
-                                     params, ["sit_upright"])
-        tok = model.tokenizer
+        recipe = load_recipe(SMOKE, {"model.translation_weight": 4.0, "model.tokenizer.layout": layout})
+        task = DiffusionTask(recipe, tiny)
+        model, tok = task.model, task.model.tokenizer
         # the entries that only a change of transl moves are the ones weighted 4
+        params = task.train_set.body_params()
+        moved = task.train_set.body_params()
+        moved.transl += torch.tensor([0.3, -0.2, 0.1])
         changed = (tok.encode(moved, normalise=False) != tok.encode(params, normalise=False)).any(0)
         assert torch.equal(changed, model.loss_weights == 4.0)
         assert int(changed.sum()) == 3 and bool((model.loss_weights[~changed] == tok.valid[~changed].float()).all())
-        # a network that is exact except for an error of 1 on transl: the weighted mean of squares
-        x0 = torch.randn(2, tok.num_tokens, tok.token_dim)
-        noise = torch.randn_like(x0)
-        t = torch.tensor([3, 50])
-        net = lambda x_t, t_, c: noise + tok.translation.float()  # noqa: E731
-        loss = diffusion_loss(net, model.schedule, x0, None, mask=model.loss_weights.expand_as(x0), t=t, noise=noise)
+        # the training loss of a network exact except for an error of 1 on transl: the weighted mean of squares
+        batch = task.collate([task.train_set[i] for i in range(2)])
+        draws = model.draws(2, torch.Generator().manual_seed(0))
+
+        class ExactButTransl(torch.nn.Module):
+            def forward(self, x_t, t, condition, **kwargs):
+                return draws["noise"] + tok.translation.float()
+
+        model.denoiser = ExactButTransl()
+        loss, metrics = model(batch, draws)
         entries = int(tok.valid.sum())
-        assert float(loss) == pytest.approx(3 * 4.0 / (entries - 3 + 3 * 4.0))
+        assert float(metrics["diffusion_loss"]) == pytest.approx(3 * 4.0 / (entries - 3 + 3 * 4.0))
     with pytest.raises(ChairsGenError, match="translation_weight must be > 0"):
-        build_pose_diffusion({**table, "translation_weight": 0.0}, params, ["sit_upright"])
+        DiffusionTask(load_recipe(SMOKE, {"model.translation_weight": 0.0}), tiny)
 
 
 def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
