@@ -13,6 +13,7 @@ stopped, and everything is deterministic by seed.
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
 import os
 import platform
@@ -75,14 +76,8 @@ def _objects(recipe: Recipe, count: int, seed: int) -> list[tuple[object, str]]:
 
 def _articulated_objects(count: int, seed: int) -> list:
     """The first `count` articulated objects from `HELD_OUT_INDEX` on, the families in turn."""
-    families = sorted(FAMILIES)
-    objects, index = [], HELD_OUT_INDEX
-    while len(objects) < count:
-        obj = generate_object(families[index % len(families)], seed, index)
-        if obj.num_joints:
-            objects.append(obj)
-        index += 1
-    return objects
+    moving = (obj for obj in generate_objects(None, seed, sorted(FAMILIES), start=HELD_OUT_INDEX) if obj.num_joints)
+    return list(itertools.islice(moving, count))
 
 
 def _generate_for_object(synth: Synthesizer, obj, per_object: int, seed: int) -> dict[str, np.ndarray]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 from typing import Iterator, Sequence
@@ -28,13 +29,15 @@ def generate_object(family: str, seed: int, index: int = 0) -> ArticulatedObject
     return builder.build()
 
 
-def generate_objects(n: int, seed: int = 0, families: Sequence[str] | None = None) -> Iterator[ArticulatedObject]:
-    """`n` objects cycling through `families` (default: all), object `i` seeded by (seed, i)."""
+def generate_objects(n: int | None, seed: int = 0, families: Sequence[str] | None = None,
+                     start: int = 0) -> Iterator[ArticulatedObject]:
+    """`n` objects (None: without end) cycling through `families` (default: all), object `i` seeded
+    by (seed, i), for i from `start` on."""
     families = list(families or FAMILIES)
     for name in families:
         if name not in FAMILIES:
             raise ChairsGenError(f"unknown family {name!r}; families: {', '.join(FAMILIES)}")
-    for i in range(n):
+    for i in itertools.count(start) if n is None else range(start, start + n):
         yield generate_object(families[i % len(families)], seed, i)
 
 
