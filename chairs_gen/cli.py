@@ -216,7 +216,7 @@ def cmd_sample(args) -> int:
                               guidance_min_alpha_cumprod=args.guidance_min_alpha_cumprod,
                               filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
-                              max_prior_score=args.max_prior_score, refine=args.refine,
+                              max_prior_score=args.max_prior_score, selection=args.selection, refine=args.refine,
                               seed=args.seed, trajectory=args.trajectory).for_model(model)
     say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
     samples = sample_interactions(model, body, obj, state, settings, num_points=num_points, prior=prior, progress=say)
@@ -293,7 +293,8 @@ def cmd_evaluate(args) -> int:
         raise ChairsGenError("--plausible-negatives measures an interaction prior; this checkpoint is a diffusion model")
     bar = tqdm(desc="evaluate", unit="set", disable=args.quiet)
     result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
-                      prior=args.prior, seed=args.seed, progress=lambda _: bar.update())
+                      prior=args.prior, seed=args.seed, progress=lambda _: bar.update(),
+                      filter_options={"selection": args.selection, "oversample": args.oversample})
     bar.close()
     for variant, values in result["variants"].items():
         overall = values["overall"]
@@ -456,7 +457,7 @@ def _quiet_argument(parser: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from chairs_gen.objects.procedural import FAMILIES
-    from chairs_gen.sampling import SAMPLERS, SampleSettings
+    from chairs_gen.sampling import SAMPLERS, SELECTIONS, SampleSettings
 
     parser = argparse.ArgumentParser(prog="chairs-gen", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"chairs-gen {__version__}")
@@ -604,6 +605,9 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--max-contact", type=float, default=defaults.max_contact,
                         help="m, filter threshold on the contact value")
     sample.add_argument("--max-prior-score", type=float, help="filter threshold on the prior score (default: rank only)")
+    sample.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
+                        help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
+                             "together stand closest (mean joint distance) to all that passed (k-medoids)")
     sample.add_argument("--refine", action="store_true", help="run penetration removal on the kept samples")
     sample.add_argument("--trajectory", action="store_true", help="log the denoising steps too (--rrd)")
     sample.add_argument("--seed", type=int, default=defaults.seed)
@@ -645,6 +649,10 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--variant", nargs="*", default=["plain", "guided", "filtered", "guided+filtered"],
                           choices=["plain", "guided", "filtered", "guided+filtered"])
     evaluate.add_argument("--prior", help="interaction prior checkpoint (adds the prior score; the filter ranks by it)")
+    evaluate.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
+                          help="filtered variants: which passing candidates are kept (see sample --selection)")
+    evaluate.add_argument("--oversample", type=float, default=defaults.oversample,
+                          help="filtered variants: candidates drawn per kept sample")
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--plausible-negatives", action="store_true",
                           help="a prior: also score every perturbed pair like a sample and report how many still "

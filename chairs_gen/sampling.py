@@ -1,7 +1,8 @@
 """Sampling interactions for one object at one articulation state: draw candidates from the
 diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
 penetration depth, body-side penetration, contact value, interaction prior score), drop those
-over the thresholds, rank the rest and keep `n`; optionally refine the kept ones by penetration
+over the thresholds, rank the rest and keep `n` of them (the best ones, or a diverse set: the n
+that together stand closest to all that passed); optionally refine the kept ones by penetration
 removal. `load_sampling_models` finds the models (given or shipped) and the body they need.
 Used by `chairs-gen sample`, `chairs-gen demo` and evaluation.
 """
@@ -23,10 +24,12 @@ from chairs_gen.body.params import BodyParams
 from chairs_gen.body.voxels import voxelize
 from chairs_gen.data.prepared import MAX_JOINTS
 from chairs_gen.errors import ChairsGenError, ChairsGenWarning
+from chairs_gen.eval.metrics import BODY_JOINTS, pairwise_mpjpe
 from chairs_gen.interaction.measures import score_interactions
 from chairs_gen.objects.articulated import ArticulatedObject
 
 SAMPLERS = ("ddim", "ddpm")
+SELECTIONS = ("best", "diverse")
 # the scores of a sample and what "over the threshold" means for each
 SCORE_KEYS = ("penetration_depth", "body_penetration_max", "contact_value", "non_collision", "contact", "prior_score")
 
@@ -52,6 +55,9 @@ class SampleSettings:
     max_body_penetration: float = 0.02  # m, body inside the object
     max_contact: float = 0.02  # m, contact value (shortest body-object distance)
     max_prior_score: float | None = None  # ||mu|| of the prior; None: ranked by, never dropped for
+    # which of the candidates that pass the filter are kept: "best": the n best ranked; "diverse":
+    # the n medoids of those that pass (`covering_selection`), in the order they were chosen
+    selection: str = "best"
     refine: bool = False
     seed: int = 0
     trajectory: bool = False
@@ -59,6 +65,8 @@ class SampleSettings:
     def __post_init__(self):
         if self.sampler not in SAMPLERS:
             raise ChairsGenError(f"unknown sampler {self.sampler!r}; choose one of {', '.join(SAMPLERS)}")
+        if self.selection not in SELECTIONS:
+            raise ChairsGenError(f"unknown selection {self.selection!r}; choose one of {', '.join(SELECTIONS)}")
         if self.n <= 0 or (self.steps is not None and self.steps <= 0) or self.oversample < 1:
             raise ChairsGenError("--n and --steps must be positive and the oversampling at least 1")
         if self.guidance_min_alpha_cumprod is not None and not 0.0 <= self.guidance_min_alpha_cumprod <= 1.0:
@@ -160,6 +168,24 @@ def ranking_key(scores: dict[str, np.ndarray]) -> np.ndarray:
     return key
 
 
+def covering_selection(joints: torch.Tensor, n: int) -> list[int]:
+    """`n` indices into `joints` (K, 22, 3) chosen greedily so that the mean over all K of the MPJPE
+    to the nearest chosen one is smallest (greedy k-medoids): the kept poses then stand for the
+    whole of what passed, spread over it in proportion to its density and without the outliers a
+    farthest-point choice picks first. The objective is the coverage metric (`eval.metrics`) with
+    the candidates in place of the ground truth."""
+    distances = pairwise_mpjpe(joints, joints)  # (K candidates to cover, K choices)
+    nearest = torch.full((len(joints),), float("inf"))
+    chosen: list[int] = []
+    while len(chosen) < min(n, len(joints)):
+        cost = torch.minimum(nearest[:, None], distances).sum(0)  # (K,) mean distance after adding each
+        cost[chosen] = float("inf")
+        pick = int(cost.argmin())
+        chosen.append(pick)
+        nearest = torch.minimum(nearest, distances[:, pick])
+    return chosen
+
+
 def sampler_and_guidance(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor,
                          settings: SampleSettings):
     """The sampler and the physics guidance (None without) that `settings`, resolved against the
@@ -203,7 +229,12 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     for mask in reasons.values():
         dropped |= mask
     ranked = np.argsort(ranking_key(scores), kind="stable")
-    order = [i for i in ranked if not dropped[i]][: settings.n]
+    order = [int(i) for i in ranked if not dropped[i]]
+    if settings.selection == "diverse" and len(order) > settings.n:
+        with torch.no_grad():
+            joints = body(params.map(lambda t: t[order])).joints[:, :BODY_JOINTS]
+        order = [order[i] for i in covering_selection(joints, settings.n)]
+    order = order[: settings.n]
     fallback = not order  # nothing passed: keep the best anyway, and say so
     if fallback:
         order = list(ranked[: settings.n])

@@ -15,7 +15,7 @@ import torch
 from conftest import run_cli
 from tiny_data import write_tiny_dataset
 
-from chairs_gen.sampling import load_samples, ranking_key
+from chairs_gen.sampling import covering_selection, load_samples, ranking_key
 from chairs_gen.train import run_training
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,6 +51,49 @@ def test_sample_filters_ranks_and_saves(trained, tmp_path):
     assert metadata["settings"]["sampler"] == "ddim" and metadata["settings"]["seed"] == 3
     # --max-penetration is the threshold both ways (object in body, body in object)
     assert metadata["settings"]["max_body_penetration"] == pytest.approx(0.05)
+
+
+def _poses_at(offsets) -> torch.Tensor:
+    """Joint sets (K, 22, 3): one fixed skeleton moved by each (3,) offset, so that the MPJPE
+    between two of them is the distance between their offsets."""
+    skeleton = torch.linspace(0, 1, 66).reshape(22, 3)
+    return skeleton[None] + torch.as_tensor(offsets, dtype=torch.float32)[:, None]
+
+
+def test_covering_selection_picks_medoids_not_outliers():
+    # poses 1 cm apart along x, in shuffled order: the one that stands closest to all is the median
+    positions = torch.randperm(11, generator=torch.Generator().manual_seed(0)).float()
+    line = _poses_at(torch.stack([0.01 * positions, torch.zeros(11), torch.zeros(11)], 1))
+    assert positions[covering_selection(line, 1)[0]] == 5
+    # a crowd of 5 at 0, 3 poses 1 m to one side, 1 pose 2 m to the other: with two picks, the
+    # crowd and the three (mean distance 2/9 m) beat the crowd and the far one (3/9 m), which a
+    # farthest-point choice would take
+    centres = [[0, 0, 0]] * 5 + [[1, 0, 0]] * 3 + [[-2, 0, 0]]
+    jitter = 0.001 * torch.arange(9.0)[:, None] * torch.tensor([0.0, 1.0, 0.0])
+    chosen = covering_selection(_poses_at(torch.tensor(centres) + jitter), 2)
+    assert chosen[0] < 5 and 5 <= chosen[1] < 8
+    # three picks of those nine: one from each place
+    assert sorted(0 if i < 5 else 1 if i < 8 else 2 for i in covering_selection(_poses_at(centres), 3)) == [0, 1, 2]
+    # exact duplicates are never chosen twice; asking for more than there are returns each once
+    assert sorted(covering_selection(_poses_at([[0, 0, 0]] * 4), 6)) == [0, 1, 2, 3]
+
+
+def test_diverse_selection_keeps_passing_candidates_other_than_the_best(trained, tmp_path):
+    data, checkpoint = trained
+    args = ["sample", "--object", f"{data}:office_chair_0_002", "--checkpoint", str(checkpoint), "--n", "4",
+            "--oversample", "4", "--max-penetration", "0.2", "--max-contact", "0.2", "--no-guidance", "--seed", "3",
+            "--quiet"]
+    for selection in ("best", "diverse"):
+        result = run_cli(*args, "--selection", selection, "--out", str(tmp_path / f"{selection}.npz"))
+        assert result.returncode == 0, result.stderr
+    best, _, best_meta = load_samples(tmp_path / "best.npz")
+    diverse, diverse_scores, meta = load_samples(tmp_path / "diverse.npz")
+    assert meta["settings"]["selection"] == "diverse" and meta["report"]["kept"] == diverse.batch_size == 4
+    assert meta["report"]["passed"] == best_meta["report"]["passed"] > 4  # the same candidates, more than kept
+    assert (diverse_scores["penetration_depth"] <= 0.2).all() and (diverse_scores["contact_value"] <= 0.2).all()
+    assert not np.array_equal(np.sort(diverse.transl[:, 0].numpy()), np.sort(best.transl[:, 0].numpy()))
+    bad = run_cli(*args, "--selection", "random", "--out", str(tmp_path / "never.npz"))
+    assert bad.returncode == 2 and "invalid choice: 'random'" in bad.stderr and not (tmp_path / "never.npz").exists()
 
 
 def test_impossible_thresholds_keep_the_best_and_say_so(trained, tmp_path):
@@ -249,9 +292,11 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     data, checkpoint = trained
     out = tmp_path / "eval.json"
     result = run_cli("evaluate", "--checkpoint", str(checkpoint), "--data", str(data), "--n", "2",
-                     "--variant", "plain", "filtered", "--json", str(out), "--quiet")
+                     "--variant", "plain", "filtered", "--selection", "diverse", "--oversample", "4", "--json", str(out),
+                     "--quiet")
     assert result.returncode == 0, result.stderr
     report = __import__("json").loads(out.read_text())
+    assert report["filter_options"] == {"selection": "diverse", "oversample": 4.0}
     plain = report["variants"]["plain"]
     assert plain["overall"]["samples"] == 2 * len(report["objects"])  # no filter: every draw counts
     assert 0.0 <= plain["overall"]["plausible_rate"] <= 1.0

@@ -45,7 +45,10 @@ def _ground_truth(dataset: PreparedDataset, body) -> dict[str, dict]:
 
 def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: str = "test", n: int = 32,
              variants=tuple(VARIANTS), prior: str | os.PathLike | None = None, states_per_object: int = 4, seed: int = 0,
-             objects: list[str] | None = None, progress=None, keep_samples: bool = False) -> dict:
+             objects: list[str] | None = None, progress=None, keep_samples: bool = False,
+             filter_options: dict | None = None) -> dict:
+    """`filter_options`: SampleSettings fields for the filtered variants (e.g. `selection`,
+    `oversample`); the rest keep their defaults."""
     from chairs_gen.body.load import load_body_model, spec_of_model_name
     from chairs_gen.sampling import (SampleSettings, check_prior_body, load_checkpoint_for_sampling, load_prior,
                                      sample_interactions)
@@ -69,6 +72,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
               "sampling": dataclasses.asdict(model.sampling),  # the model's own steps and guidance onset
               # the interaction is left open: drawn per sample from the model's head, or dropped without one
               "interaction_head": model.interaction_head is not None,
+              "filter_options": filter_options or {},
               "objects": chosen, "articulated_objects": [o for o in chosen if dataset.object(o).num_joints],
               "variants": {}}
     samples_kept = {}
@@ -88,7 +92,10 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
             for pick, count, sample_seed in zip(picks, counts, sample_seeds):
                 if count == 0:
                     continue
-                settings = SampleSettings(n=int(count), seed=int(sample_seed), **VARIANTS[variant])
+                options = dict(VARIANTS[variant])
+                if options["filter"]:
+                    options.update(filter_options or {})
+                settings = SampleSettings(n=int(count), seed=int(sample_seed), **options)
                 if progress:
                     progress(f"{variant}: {object_id}")
                 samples = sample_interactions(model, body, obj, gt["states"][pick], settings, num_points=num_points,
