@@ -2,7 +2,7 @@
 diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
 penetration depth, body-side penetration, contact value, interaction prior score), drop those
 over the thresholds, rank the rest and keep `n` of them (the best ones, or a diverse set: the n
-that together stand closest to all that passed); optionally refine the kept ones by penetration
+of them that together stand closest to all that was drawn); optionally refine the kept ones by penetration
 removal. `load_sampling_models` finds the models (given or shipped) and the body they need.
 Used by `chairs-gen sample`, `chairs-gen demo` and evaluation.
 """
@@ -56,7 +56,7 @@ class SampleSettings:
     max_contact: float = 0.02  # m, contact value (shortest body-object distance)
     max_prior_score: float | None = None  # ||mu|| of the prior; None: ranked by, never dropped for
     # which of the candidates that pass the filter are kept: "best": the n best ranked; "diverse":
-    # the n medoids of those that pass (`covering_selection`), in the order they were chosen
+    # the n of those that pass that best cover every candidate drawn (`covering_selection`)
     selection: str = "best"
     refine: bool = False
     seed: int = 0
@@ -168,22 +168,23 @@ def ranking_key(scores: dict[str, np.ndarray]) -> np.ndarray:
     return key
 
 
-def covering_selection(joints: torch.Tensor, n: int) -> list[int]:
-    """`n` indices into `joints` (K, 22, 3) chosen greedily so that the mean over all K of the MPJPE
-    to the nearest chosen one is smallest (greedy k-medoids): the kept poses then stand for the
-    whole of what passed, spread over it in proportion to its density and without the outliers a
-    farthest-point choice picks first. The objective is the coverage metric (`eval.metrics`) with
-    the candidates in place of the ground truth."""
-    distances = pairwise_mpjpe(joints, joints)  # (K candidates to cover, K choices)
+def covering_selection(joints: torch.Tensor, n: int, choices: list[int] | None = None) -> list[int]:
+    """`n` indices, from `choices` (default: all), into `joints` (K, 22, 3), chosen greedily so that
+    the mean over all K of the MPJPE to the nearest chosen one is smallest (greedy k-medoids): the
+    kept poses then stand for the whole of what was drawn, spread over it in proportion to its
+    density and without the outliers a farthest-point choice picks first. The objective is the
+    coverage metric (`eval.metrics`) with the candidates in place of the ground truth."""
+    choices = list(range(len(joints))) if choices is None else list(choices)
+    distances = pairwise_mpjpe(joints, joints[choices])  # (K poses to cover, C choices)
     nearest = torch.full((len(joints),), float("inf"))
-    chosen: list[int] = []
-    while len(chosen) < min(n, len(joints)):
-        cost = torch.minimum(nearest[:, None], distances).sum(0)  # (K,) mean distance after adding each
+    chosen: list[int] = []  # positions in `choices`
+    while len(chosen) < min(n, len(choices)):
+        cost = torch.minimum(nearest[:, None], distances).sum(0)  # (C,) the total after adding each
         cost[chosen] = float("inf")
         pick = int(cost.argmin())
         chosen.append(pick)
         nearest = torch.minimum(nearest, distances[:, pick])
-    return chosen
+    return [choices[i] for i in chosen]
 
 
 def sampler_and_guidance(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor,
@@ -231,9 +232,12 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     ranked = np.argsort(ranking_key(scores), kind="stable")
     order = [int(i) for i in ranked if not dropped[i]]
     if settings.selection == "diverse" and len(order) > settings.n:
+        # stand for everything drawn, dropped candidates included, with only those that passed: the
+        # kept poses then follow the model's distribution rather than the part of it the filter
+        # favours (measured better in coverage, precision and prior score than covering the passed)
         with torch.no_grad():
-            joints = body(params.map(lambda t: t[order])).joints[:, :BODY_JOINTS]
-        order = [order[i] for i in covering_selection(joints, settings.n)]
+            joints = body(params).joints[:, :BODY_JOINTS]
+        order = covering_selection(joints, settings.n, choices=order)
     order = order[: settings.n]
     fallback = not order  # nothing passed: keep the best anyway, and say so
     if fallback:

@@ -76,6 +76,13 @@ def test_covering_selection_picks_medoids_not_outliers():
     assert sorted(0 if i < 5 else 1 if i < 8 else 2 for i in covering_selection(_poses_at(centres), 3)) == [0, 1, 2]
     # exact duplicates are never chosen twice; asking for more than there are returns each once
     assert sorted(covering_selection(_poses_at([[0, 0, 0]] * 4), 6)) == [0, 1, 2, 3]
+    # choosing among some (those that passed the filter) to cover all (everything drawn): six
+    # dropped poses at x = 1 m, two choices at 0 and one at 0.9 m. Covering all, the one at 0.9
+    # (total 6 x 0.1 + 2 x 0.9 = 2.4 m against 6.9 m); covering only the choices, one at 0
+    drawn = _poses_at([[1, 0, 0]] * 6 + [[0, 0, 0]] * 2 + [[0.9, 0, 0]])
+    assert covering_selection(drawn, 1, choices=[6, 7, 8]) == [8]
+    assert covering_selection(drawn[6:], 1) == [0]
+    assert sorted(covering_selection(drawn, 5, choices=[8, 6, 7])) == [6, 7, 8]
 
 
 def test_diverse_selection_keeps_passing_candidates_other_than_the_best(trained, tmp_path):
