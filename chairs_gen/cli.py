@@ -607,7 +607,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--max-prior-score", type=float, help="filter threshold on the prior score (default: rank only)")
     sample.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
                         help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
-                             "together stand closest (mean joint distance) to all that passed (k-medoids)")
+                             "together stand closest (mean joint distance) to every candidate drawn (k-medoids)")
     sample.add_argument("--refine", action="store_true", help="run penetration removal on the kept samples")
     sample.add_argument("--trajectory", action="store_true", help="log the denoising steps too (--rrd)")
     sample.add_argument("--seed", type=int, default=defaults.seed)
