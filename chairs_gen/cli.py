@@ -455,9 +455,20 @@ def _quiet_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> None:
+    """How the filter draws and keeps candidates (`sample`, and `evaluate`'s filtered variants)."""
+    from chairs_gen.sampling import SELECTIONS
+
+    parser.add_argument("--oversample", type=float, default=defaults.oversample,
+                        help="candidates drawn per kept sample (filter)")
+    parser.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
+                        help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
+                             "together stand closest (mean joint distance) to every candidate drawn (k-medoids)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from chairs_gen.objects.procedural import FAMILIES
-    from chairs_gen.sampling import SAMPLERS, SELECTIONS, SampleSettings
+    from chairs_gen.sampling import SAMPLERS, SampleSettings
 
     parser = argparse.ArgumentParser(prog="chairs-gen", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"chairs-gen {__version__}")
@@ -598,16 +609,12 @@ def build_parser() -> argparse.ArgumentParser:
                              "default: the model's own, 0 if it names none)")
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
                         help="draw more candidates, drop implausible ones, keep the best --n")
-    sample.add_argument("--oversample", type=float, default=defaults.oversample,
-                        help="candidates drawn per kept sample (filter)")
+    _filter_selection_arguments(sample, defaults)
     sample.add_argument("--max-penetration", type=float, default=defaults.max_penetration,
                         help="m, filter threshold on penetration (both ways: object in body, body in object)")
     sample.add_argument("--max-contact", type=float, default=defaults.max_contact,
                         help="m, filter threshold on the contact value")
     sample.add_argument("--max-prior-score", type=float, help="filter threshold on the prior score (default: rank only)")
-    sample.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
-                        help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
-                             "together stand closest (mean joint distance) to every candidate drawn (k-medoids)")
     sample.add_argument("--refine", action="store_true", help="run penetration removal on the kept samples")
     sample.add_argument("--trajectory", action="store_true", help="log the denoising steps too (--rrd)")
     sample.add_argument("--seed", type=int, default=defaults.seed)
@@ -649,10 +656,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--variant", nargs="*", default=["plain", "guided", "filtered", "guided+filtered"],
                           choices=["plain", "guided", "filtered", "guided+filtered"])
     evaluate.add_argument("--prior", help="interaction prior checkpoint (adds the prior score; the filter ranks by it)")
-    evaluate.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
-                          help="filtered variants: which passing candidates are kept (see sample --selection)")
-    evaluate.add_argument("--oversample", type=float, default=defaults.oversample,
-                          help="filtered variants: candidates drawn per kept sample")
+    _filter_selection_arguments(evaluate, defaults)  # for the filtered variants
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--plausible-negatives", action="store_true",
                           help="a prior: also score every perturbed pair like a sample and report how many still "

@@ -2,8 +2,8 @@
 diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
 penetration depth, body-side penetration, contact value, interaction prior score), drop those
 over the thresholds, rank the rest and keep `n` of them (the best ones, or a diverse set: the n
-of them that together stand closest to all that was drawn); optionally refine the kept ones by penetration
-removal. `load_sampling_models` finds the models (given or shipped) and the body they need.
+that together stand closest to all that was drawn); optionally refine the kept ones by
+penetration removal. `load_sampling_models` finds the models (given or shipped) and the body they need.
 Used by `chairs-gen sample`, `chairs-gen demo` and evaluation.
 """
 
@@ -138,9 +138,12 @@ def prior_scores(prior, body: BodyModel, vertices: torch.Tensor, joints: torch.T
 
 
 def score_samples(body: BodyModel, params: BodyParams, obj: ArticulatedObject, state: torch.Tensor,
-                  prior=None) -> dict[str, np.ndarray]:
-    with torch.no_grad():
-        out = body(params)
+                  prior=None, body_output=None) -> dict[str, np.ndarray]:
+    """The scores of each sample; `body_output`: `body(params)` when the caller has it already."""
+    if body_output is None:
+        with torch.no_grad():
+            body_output = body(params)
+    out = body_output
     scores = score_interactions(out.vertices, body.faces, obj, state).as_dict()
     scores = {"penetration_depth": scores["penetration_depth"], "body_penetration_max": scores["body_penetration_max"],
               "contact_value": scores["contact_value"], "non_collision": scores["non_collision"],
@@ -224,7 +227,9 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
                                   record_trajectory=settings.trajectory)
     if progress:
         progress("scoring")
-    scores = score_samples(body, params, obj, state, prior)
+    with torch.no_grad():
+        bodies = body(params)  # once, for the scores and the diverse selection's joints
+    scores = score_samples(body, params, obj, state, prior, body_output=bodies)
     reasons = drop_reasons(scores, settings) if settings.filter else {}
     dropped = np.zeros(drawn, dtype=bool)
     for mask in reasons.values():
@@ -235,9 +240,7 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
         # stand for everything drawn, dropped candidates included, with only those that passed: the
         # kept poses then follow the model's distribution rather than the part of it the filter
         # favours (measured better in coverage, precision and prior score than covering the passed)
-        with torch.no_grad():
-            joints = body(params).joints[:, :BODY_JOINTS]
-        order = covering_selection(joints, settings.n, choices=order)
+        order = covering_selection(bodies.joints[:, :BODY_JOINTS], settings.n, choices=order)
     order = order[: settings.n]
     fallback = not order  # nothing passed: keep the best anyway, and say so
     if fallback:

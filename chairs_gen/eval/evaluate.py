@@ -53,6 +53,8 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     from chairs_gen.sampling import (SampleSettings, check_prior_body, load_checkpoint_for_sampling, load_prior,
                                      sample_interactions)
 
+    filter_options = dict(filter_options or {})
+
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
         raise ChairsGenError(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
@@ -72,7 +74,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
               "sampling": dataclasses.asdict(model.sampling),  # the model's own steps and guidance onset
               # the interaction is left open: drawn per sample from the model's head, or dropped without one
               "interaction_head": model.interaction_head is not None,
-              "filter_options": filter_options or {},
+              "filter_options": filter_options,
               "objects": chosen, "articulated_objects": [o for o in chosen if dataset.object(o).num_joints],
               "variants": {}}
     samples_kept = {}
@@ -94,7 +96,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
                     continue
                 options = dict(VARIANTS[variant])
                 if options["filter"]:
-                    options.update(filter_options or {})
+                    options.update(filter_options)
                 settings = SampleSettings(n=int(count), seed=int(sample_seed), **options)
                 if progress:
                     progress(f"{variant}: {object_id}")
