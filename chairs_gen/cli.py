@@ -350,7 +350,8 @@ def cmd_compare(args) -> int:
         runs[name] = path
     bar = tqdm(desc="compare", unit="set", disable=args.quiet)
     compare(runs, args.data, args.out, split=args.split, n=args.n, variants=args.variant, seed=args.seed,
-            progress=lambda _: bar.update())
+            progress=lambda _: bar.update(), prior=args.prior,
+            filter_options={"selection": args.selection, "oversample": args.oversample})
     bar.close()
     print(f"wrote {args.out}/report.md, plots and samples.rrd")
     return 0
@@ -673,6 +674,9 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--n", type=_positive_int, default=16)
     comp.add_argument("--variant", nargs="*", default=["plain", "guided+filtered"],
                       choices=["plain", "guided", "filtered", "guided+filtered"])
+    comp.add_argument("--prior", help="interaction prior checkpoint for every run (adds the prior score; the filter "
+                                      "ranks by it)")
+    _filter_selection_arguments(comp, defaults)  # for the filtered variants
     comp.add_argument("--seed", type=int, default=0)
     comp.add_argument("--out", required=True, help="report folder")
     _quiet_argument(comp)

@@ -1,6 +1,7 @@
 """Synthetic recipes, the prepared-dataset format and its loader."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -98,7 +99,7 @@ def test_chairs_like_split_is_by_object_70_10_20():
     assert (splits.count("train"), splits.count("val"), splits.count("test")) == (14, 2, 4)
 
 
-def test_articulated_test_holds_only_articulated_objects_no_chairs_like_set_has():
+def test_articulated_test_holds_only_articulated_objects_no_chairs_like_set_has(capsys):
     from chairs_gen.cli import build_parser
     from chairs_gen.data.recipes import RECIPES, _objects
 
@@ -107,10 +108,18 @@ def test_articulated_test_holds_only_articulated_objects_no_chairs_like_set_has(
     assert len({obj.family for obj, _ in held_out}) >= 6  # every family that can move, not one of them
     chairs_like = {obj.name for obj, _ in _objects(RECIPES["chairs-like"], 60, seed=0)}
     assert not chairs_like & {obj.name for obj, _ in held_out}
-    # the CLI's spelled-out recipe names are the recipes
-    synth = build_parser()._subparsers._group_actions[0].choices["data"]._subparsers._group_actions[0].choices["synth"]
-    recipe = next(a for a in synth._actions if a.dest == "recipe")
-    assert sorted(recipe.choices) == sorted(RECIPES)
+    # the CLI spells the recipe names out (it does not import the recipes to parse): its help
+    # offers exactly the recipes, each parses, and a name that is no recipe is refused
+    parser = build_parser()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["data", "synth", "--help"])
+    offered = re.search(r"--recipe \{([^}]*)\}", capsys.readouterr().out).group(1).split(",")
+    assert sorted(offered) == sorted(RECIPES)
+    for name in RECIPES:
+        assert parser.parse_args(["data", "synth", "--recipe", name, "--out", "x"]).recipe == name
+    with pytest.raises(SystemExit) as refused:
+        parser.parse_args(["data", "synth", "--recipe", "no-such-recipe", "--out", "x"])
+    assert refused.value.code == 2
 
 
 class FixedYieldSynth:

@@ -314,11 +314,15 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     assert report["sampling"] == {"steps": 20, "guidance_min_alpha_cumprod": 0.0}  # the smoke recipe names none
     assert report["interaction_head"] is True  # the smoke recipe has one: open labels are drawn from it
     compare_dir = tmp_path / "report"
+    prior = ROOT / "chairs_gen" / "assets" / "models" / "prior"
     result = run_cli("compare", "--run", f"a={checkpoint}", f"b={checkpoint}", "--data", str(data), "--n", "2",
-                     "--split", "train", "--variant", "plain", "--out", str(compare_dir), "--quiet")
+                     "--split", "train", "--variant", "plain", "filtered", "--prior", str(prior), "--selection",
+                     "diverse", "--oversample", "3", "--out", str(compare_dir), "--quiet")
     assert result.returncode == 0, result.stderr
     text = (compare_dir / "report.md").read_text()
     assert "| a |" in text and "| b |" in text and "**" in text
+    # every run's filter ranks with the same prior and keeps its candidates the same way, as the report says
+    assert f"ranked with the prior `{prior}`; selection diverse, oversample 3.0" in text
     # the train split holds an office chair and a stool (articulated) and a dining chair (rigid):
     # their own table is the sample-weighted mean of the articulated objects' rows
     runs = __import__("json").loads((compare_dir / "results.json").read_text())
@@ -328,6 +332,13 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     expected = sum(r["penetration_depth_mm"] * r["samples"] for r in rows) / sum(r["samples"] for r in rows)
     assert a["variants"]["plain"]["articulated"]["penetration_depth_mm"] == pytest.approx(expected)
     assert a["variants"]["plain"]["articulated"]["samples"] == 4
+    assert a["filter_options"] == {"selection": "diverse", "oversample": 3.0}
+    filtered = a["variants"]["filtered"]
+    # the prior scored what the filter kept: its score is a column, the mean of the kept samples' scores
+    for object_id, row in filtered["objects"].items():
+        if row["samples"]:
+            assert row["prior_score"] == pytest.approx(np.mean(filtered["scores"][object_id]["prior_score"]), rel=1e-5)
+    assert "prior_score" in text and runs["a"]["variants"]["filtered"] == runs["b"]["variants"]["filtered"]
     assert "Articulated objects only (office_chair_0_002, stool_0_005):" in text
     assert (compare_dir / "metrics_plain.png").stat().st_size > 1000 and (compare_dir / "samples.rrd").exists()
     rrd = tmp_path / "data.rrd"

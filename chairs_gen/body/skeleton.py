@@ -13,6 +13,7 @@ SMPLX_PARENTS: tuple[int, ...] = (
     21, 40, 41, 21, 43, 44, 21, 46, 47, 21, 49, 50, 21, 52, 53,
 )
 NUM_BODY_JOINTS = 21  # after the pelvis: left_hip .. right_wrist
+BODY_JOINTS = 1 + NUM_BODY_JOINTS  # the pelvis and the body joints: what the metrics and spheres use
 NUM_HAND_JOINTS = 15
 JAW, LEFT_EYE, RIGHT_EYE = 22, 23, 24
 LEFT_HAND_START, RIGHT_HAND_START = 25, 40

@@ -23,10 +23,9 @@ import torch
 
 from chairs_gen.body.model import BodyModel
 from chairs_gen.body.params import BodyParams
-from chairs_gen.body.skeleton import SMPLX_PARENTS
+from chairs_gen.body.skeleton import BODY_JOINTS, SMPLX_PARENTS
 from chairs_gen.body.voxels import body_surface_samples
 
-BODY_JOINTS = 22
 BONES = tuple((SMPLX_PARENTS[child], child) for child in range(1, BODY_JOINTS))
 
 

@@ -177,19 +177,26 @@ def _plots(runs: dict[str, dict], variant: str, out: Path) -> list[str]:
 
 
 def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLike, *, split: str = "test", n: int = 16,
-            variants=("plain", "guided+filtered"), seed: int = 0, progress=None, objects_in_recording: int = 3) -> dict:
-    """Evaluate every run on the same objects, seeds and counts; write report.md, plots, samples.rrd."""
+            variants=("plain", "guided+filtered"), seed: int = 0, progress=None, objects_in_recording: int = 3,
+            prior: str | os.PathLike | None = None, filter_options: dict | None = None) -> dict:
+    """Evaluate every run on the same objects, seeds and counts; write report.md, plots, samples.rrd.
+    `prior` and `filter_options` are `evaluate`'s, the same for every run (so that every filter ranks
+    and keeps its candidates the same way)."""
     from chairs_gen.files import atomic_directory, write_text
 
     out = Path(out)
     results = {}
     for name, checkpoint in runs.items():
         results[name] = evaluate(checkpoint, data, split=split, n=n, variants=variants, seed=seed, progress=progress,
-                                 keep_samples=True)
+                                 keep_samples=True, prior=prior, filter_options=filter_options)
     with atomic_directory(out) as tmp:
         lines = [f"# Comparison on {data} ({split} split, {n} samples per object, seed {seed})", ""]
         for name, checkpoint in runs.items():
             lines.append(f"- **{name}**: `{checkpoint}`")
+        if any(VARIANTS[v]["filter"] for v in variants):
+            options = ", ".join(f"{k} {v}" for k, v in (filter_options or {}).items()) or "the defaults"
+            ranking = f"the prior `{prior}`" if prior is not None else "no prior (penetration and contact only)"
+            lines.append(f"- filter: ranked with {ranking}; {options}")
         for variant in variants:
             lines += ["", f"## {variant}", "", _table(results, variant), ""]
             moving = next(iter(results.values()))["articulated_objects"]

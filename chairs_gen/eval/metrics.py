@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-BODY_JOINTS = 22
+from chairs_gen.body.skeleton import BODY_JOINTS
+
 PLAUSIBLE = 0.02  # m
 
 
