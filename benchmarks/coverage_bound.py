@@ -1,16 +1,17 @@
-"""How low coverage at n samples can go on a prepared split, for any sampler: per object, the coverage
-of held-out ground-truth poses by n poses chosen or fitted with the object's other poses in hand.
+"""How low coverage at n samples can go on a prepared split when the poses are chosen well: per object,
+n poses chosen or fitted with some of the object's ground-truth poses in hand, covering poses held out.
 
-    python benchmarks/coverage_bound.py --data datasets/chairs-like [--split test] [--n 32 64]
+    python benchmarks/coverage_bound.py --data datasets/chairs-like [--split test] [--n 32] [--held-out 50]
 
-Rows (each object's poses split in two halves at random, seed 0; means over objects):
-- random: n of one half at random, covering the other half (what `data_coverage` measures, on halves);
-- diverse: n of one half by `sampling.covering_selection` (greedy k-medoids), covering the other half;
+Each object's poses are shuffled (seed 0); the last --held-out are never seen and are what is covered.
+From the first m (m = 50, 100, ...: "seen") come, for each n:
+- random: n of them at random (a sampler of the data's own distribution, no selection);
+- diverse: n of them by `sampling.covering_selection` (greedy k-medoids: the diverse filter's choice);
 - fitted centres: those n, refined by Lloyd rounds whose update is each joint's geometric median
-  (the centre that minimises its cluster's mean joint distance, not restricted to real poses),
-  covering the other half, and (in-sample) the half they were fitted to.
-A sampler of the data's own distribution, with a selection that saw its candidates, is not
-expected to beat the fitted centres on poses it has not seen.
+  (the centre that minimises its cluster's mean joint distance; not restricted to real poses),
+  and, in-sample, how well they cover the m they were fitted to.
+The more poses the choice has seen, the lower its coverage of unseen ones: the trend over m says
+what a near-perfect model, which can draw as many candidates as it likes, may reach at n.
 """
 
 from __future__ import annotations
@@ -42,14 +43,10 @@ def geometric_median_centres(centres: torch.Tensor, poses: torch.Tensor, rounds:
     return centres
 
 
-def bounds(poses: torch.Tensor, n: int, seed: int = 0) -> dict[str, float]:
+def bounds(seen: torch.Tensor, unseen: torch.Tensor, n: int) -> dict[str, float]:
     from chairs_gen.eval.metrics import coverage
     from chairs_gen.sampling import covering_selection
 
-    order = torch.randperm(len(poses), generator=torch.Generator().manual_seed(seed))
-    seen, unseen = poses[order[: len(poses) // 2]], poses[order[len(poses) // 2:]]
-    if len(seen) <= n:
-        raise SystemExit(f"an object has {len(poses)} poses: too few to choose {n} from half of them")
     chosen = seen[covering_selection(seen, n)]
     fitted = geometric_median_centres(chosen, seen)
     return {"random": coverage(seen[:n], unseen), "diverse": coverage(chosen, unseen),
@@ -61,6 +58,7 @@ def main() -> None:
     parser.add_argument("--data", required=True, help="prepared dataset folder")
     parser.add_argument("--split", default="test")
     parser.add_argument("--n", type=int, nargs="+", default=[32])
+    parser.add_argument("--held-out", type=int, default=50, help="poses per object never seen, and covered")
     args = parser.parse_args()
 
     from chairs_gen.body.load import load_body_model, spec_of_model_name
@@ -70,16 +68,24 @@ def main() -> None:
 
     body = load_body_model(spec_of_model_name(read_manifest(args.data)["body"]))
     truth = _ground_truth(PreparedDataset(args.data, args.split, num_points=64), body)
-    poses = {name: gt["joints"][:, :BODY_JOINTS] for name, gt in truth.items()}
-    counts = [len(p) for p in poses.values()]
-    print(f"{args.data} {args.split}: {len(poses)} objects, {np.mean(counts):.0f} poses each (halves of "
-          f"{np.mean(counts) / 2:.0f}); coverage m of the unseen half unless marked")
-    rows = {n: [bounds(p, n) for p in poses.values()] for n in args.n}
-    names = list(next(iter(rows.values()))[0])
-    print("| n | " + " | ".join(names) + " |")
-    print("|---" * (len(names) + 1) + "|")
-    for n, per_object in rows.items():
-        print(f"| {n} | " + " | ".join(f"{np.mean([r[k] for r in per_object]):.4f}" for k in names) + " |")
+    poses = []
+    for gt in truth.values():
+        joints = gt["joints"][:, :BODY_JOINTS]
+        poses.append(joints[torch.randperm(len(joints), generator=torch.Generator().manual_seed(0))])
+    fewest = min(len(p) for p in poses)
+    if fewest - args.held_out <= max(args.n):
+        raise SystemExit(f"an object has {fewest} poses: too few to hold {args.held_out} out and choose {max(args.n)}")
+    most = fewest - args.held_out  # every object has this many to choose from
+    sizes = [m for m in range(50, most, 50) if m > max(args.n)] + [most]
+    print(f"{args.data} {args.split}: {len(poses)} objects (at least {fewest} poses each); coverage m of the "
+          f"{args.held_out} held out unless marked; means over objects")
+    names = ["random", "diverse", "fitted centres", "fitted centres, in-sample"]
+    print("| n | seen m | " + " | ".join(names) + " |")
+    print("|---" * (len(names) + 2) + "|")
+    for n in args.n:
+        for m in sizes:
+            rows = [bounds(p[:m], p[len(p) - args.held_out:], n) for p in poses]
+            print(f"| {n} | {m} | " + " | ".join(f"{np.mean([r[k] for r in rows]):.4f}" for k in names) + " |")
 
 
 if __name__ == "__main__":
