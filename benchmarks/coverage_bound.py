@@ -1,11 +1,15 @@
-"""How low coverage at n samples can go on a prepared split when the poses are chosen well: per object,
-n poses chosen or fitted with some of the object's ground-truth poses in hand, covering poses held out.
+"""How low coverage at n samples can go on a prepared split when the n poses are chosen well.
+
+Per object, n poses chosen or fitted with some of the object's ground-truth poses in hand cover
+poses held out.
 
     python benchmarks/coverage_bound.py --data datasets/chairs-like [--split test] [--n 32] [--held-out 50]
 
 Each object's poses are shuffled (seed 0); the last --held-out are never seen and are what is covered.
-From the first m (m = 50, 100, ...: "seen") come, for each n:
-- random: n of them at random (a sampler of the data's own distribution, no selection);
+From the first m (m = 50, 100, ... and the most every object has beside the held-out: "seen") come,
+for each n:
+- random: the first n of them (shuffled, so n at random: a sampler of the data's own distribution,
+  no selection; the same n for every m);
 - diverse: n of them by `sampling.covering_selection` (greedy k-medoids: the diverse filter's choice);
 - fitted centres: those n, refined by Lloyd rounds whose update is each joint's geometric median
   (the centre that minimises its cluster's mean joint distance; not restricted to real poses),
@@ -35,7 +39,7 @@ def geometric_median_centres(centres: torch.Tensor, poses: torch.Tensor, rounds:
             members = poses[nearest == c]
             if len(members) == 0:
                 continue
-            median = members.mean(0)
+            median = centres[c]  # the rounds refine one centre on; Weiszfeld converges from any start
             for _ in range(weiszfeld_steps):
                 weights = 1.0 / (members - median).norm(dim=-1).clamp_min(1e-6)  # (M, J)
                 median = (weights[..., None] * members).sum(0) / weights.sum(0)[..., None]
@@ -54,11 +58,13 @@ def bounds(seen: torch.Tensor, unseen: torch.Tensor, n: int) -> dict[str, float]
 
 
 def main() -> None:
+    from chairs_gen.cli import _positive_int
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", required=True, help="prepared dataset folder")
     parser.add_argument("--split", default="test")
-    parser.add_argument("--n", type=int, nargs="+", default=[32])
-    parser.add_argument("--held-out", type=int, default=50, help="poses per object never seen, and covered")
+    parser.add_argument("--n", type=_positive_int, nargs="+", default=[32])
+    parser.add_argument("--held-out", type=_positive_int, default=50, help="poses per object never seen, and covered")
     args = parser.parse_args()
 
     from chairs_gen.body.load import load_body_model, spec_of_model_name

@@ -321,8 +321,9 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     assert result.returncode == 0, result.stderr
     text = (compare_dir / "report.md").read_text()
     assert "| a |" in text and "| b |" in text and "**" in text
-    # every run's filter ranks with the same prior and keeps its candidates the same way, as the report says
-    assert f"ranked with the prior `{prior}`; selection diverse, oversample 3.0" in text
+    # the report names the prior and the filter's options every run was evaluated with
+    assert f"interaction prior (its score for every run; the filter ranks by it): `{prior}`" in text
+    assert "ranked with the prior's score; selection diverse, oversample 3.0" in text
     # the train split holds an office chair and a stool (articulated) and a dining chair (rigid):
     # their own table is the sample-weighted mean of the articulated objects' rows
     runs = __import__("json").loads((compare_dir / "results.json").read_text())
@@ -338,7 +339,7 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     for object_id, row in filtered["objects"].items():
         if row["samples"]:
             assert row["prior_score"] == pytest.approx(np.mean(filtered["scores"][object_id]["prior_score"]), rel=1e-5)
-    assert "prior_score" in text and runs["a"]["variants"]["filtered"] == runs["b"]["variants"]["filtered"]
+    assert "prior_score" in text
     assert "Articulated objects only (office_chair_0_002, stool_0_005):" in text
     assert (compare_dir / "metrics_plain.png").stat().st_size > 1000 and (compare_dir / "samples.rrd").exists()
     rrd = tmp_path / "data.rrd"

@@ -193,9 +193,11 @@ def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLik
         lines = [f"# Comparison on {data} ({split} split, {n} samples per object, seed {seed})", ""]
         for name, checkpoint in runs.items():
             lines.append(f"- **{name}**: `{checkpoint}`")
+        if prior is not None:
+            lines.append(f"- interaction prior (its score for every run; the filter ranks by it): `{prior}`")
         if any(VARIANTS[v]["filter"] for v in variants):
             options = ", ".join(f"{k} {v}" for k, v in (filter_options or {}).items()) or "the defaults"
-            ranking = f"the prior `{prior}`" if prior is not None else "no prior (penetration and contact only)"
+            ranking = "the prior's score" if prior is not None else "no prior (penetration and contact only)"
             lines.append(f"- filter: ranked with {ranking}; {options}")
         for variant in variants:
             lines += ["", f"## {variant}", "", _table(results, variant), ""]
