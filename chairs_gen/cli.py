@@ -294,7 +294,7 @@ def cmd_evaluate(args) -> int:
     bar = tqdm(desc="evaluate", unit="set", disable=args.quiet)
     result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
                       prior=args.prior, seed=args.seed, progress=lambda _: bar.update(),
-                      filter_options={"selection": args.selection, "oversample": args.oversample})
+                      filter_options=_filter_options(args))
     bar.close()
     for variant, values in result["variants"].items():
         overall = values["overall"]
@@ -350,8 +350,7 @@ def cmd_compare(args) -> int:
         runs[name] = path
     bar = tqdm(desc="compare", unit="set", disable=args.quiet)
     compare(runs, args.data, args.out, split=args.split, n=args.n, variants=args.variant, seed=args.seed,
-            progress=lambda _: bar.update(), prior=args.prior,
-            filter_options={"selection": args.selection, "oversample": args.oversample})
+            progress=lambda _: bar.update(), prior=args.prior, filter_options=_filter_options(args))
     bar.close()
     print(f"wrote {args.out}/report.md, plots and samples.rrd")
     return 0
@@ -457,7 +456,8 @@ def _quiet_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> None:
-    """How the filter draws and keeps candidates (`sample`, and `evaluate`'s filtered variants)."""
+    """How the filter draws and keeps candidates (`sample`, and the filtered variants of `evaluate`
+    and `compare`)."""
     from chairs_gen.sampling import SELECTIONS
 
     parser.add_argument("--oversample", type=float, default=defaults.oversample,
@@ -465,6 +465,11 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
     parser.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
                         help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
                              "together stand closest (mean joint distance) to every candidate drawn (k-medoids)")
+
+
+def _filter_options(args) -> dict:
+    """What `_filter_selection_arguments` parsed, as `evaluate`'s `filter_options`."""
+    return {"selection": args.selection, "oversample": args.oversample}
 
 
 def build_parser() -> argparse.ArgumentParser:

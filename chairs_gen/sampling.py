@@ -21,10 +21,11 @@ import torch
 
 from chairs_gen.body.model import BodyModel
 from chairs_gen.body.params import BodyParams
+from chairs_gen.body.skeleton import BODY_JOINTS
 from chairs_gen.body.voxels import voxelize
 from chairs_gen.data.prepared import MAX_JOINTS
 from chairs_gen.errors import ChairsGenError, ChairsGenWarning
-from chairs_gen.eval.metrics import BODY_JOINTS, pairwise_mpjpe
+from chairs_gen.eval.metrics import pairwise_mpjpe
 from chairs_gen.interaction.measures import score_interactions
 from chairs_gen.objects.articulated import ArticulatedObject
 
@@ -179,7 +180,7 @@ def covering_selection(joints: torch.Tensor, n: int, choices: list[int] | None =
     coverage metric (`eval.metrics`) with the candidates in place of the ground truth."""
     choices = list(range(len(joints))) if choices is None else list(choices)
     distances = pairwise_mpjpe(joints, joints[choices])  # (K poses to cover, C choices)
-    nearest = torch.full((len(joints),), float("inf"))
+    nearest = torch.full_like(distances[:, 0], float("inf"))  # on the joints' device and dtype
     chosen: list[int] = []  # positions in `choices`
     while len(chosen) < min(n, len(choices)):
         cost = torch.minimum(nearest[:, None], distances).sum(0)  # (C,) the total after adding each

@@ -65,6 +65,7 @@ def test_covering_selection_picks_medoids_not_outliers():
     positions = torch.randperm(11, generator=torch.Generator().manual_seed(0)).float()
     line = _poses_at(torch.stack([0.01 * positions, torch.zeros(11), torch.zeros(11)], 1))
     assert positions[covering_selection(line, 1)[0]] == 5
+    assert covering_selection(line.double(), 3) == covering_selection(line, 3)  # the joints' own dtype throughout
     # a crowd of 5 at 0, 3 poses 1 m to one side, 1 pose 2 m to the other: with two picks, the
     # crowd and the three (mean distance 2/9 m) beat the crowd and the far one (3/9 m), which a
     # farthest-point choice would take
