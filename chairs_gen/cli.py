@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import math
 import os
 import sys
 import warnings
@@ -214,7 +215,7 @@ def cmd_sample(args) -> int:
     settings = SampleSettings(n=args.n, interaction=args.interaction, sampler=args.sampler, steps=args.steps,
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
                               guidance_min_alpha_cumprod=args.guidance_min_alpha_cumprod,
-                              filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
+                              temperature=args.temperature, filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
                               max_prior_score=args.max_prior_score, selection=args.selection, refine=args.refine,
                               seed=args.seed, trajectory=args.trajectory).for_model(model)
@@ -294,7 +295,7 @@ def cmd_evaluate(args) -> int:
     bar = tqdm(desc="evaluate", unit="set", disable=args.quiet)
     result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
                       prior=args.prior, seed=args.seed, progress=lambda _: bar.update(),
-                      filter_options=_filter_options(args))
+                      filter_options=_filter_options(args), sampling_options=_sampling_options(args))
     bar.close()
     for variant, values in result["variants"].items():
         overall = values["overall"]
@@ -350,7 +351,8 @@ def cmd_compare(args) -> int:
         runs[name] = path
     bar = tqdm(desc="compare", unit="set", disable=args.quiet)
     compare(runs, args.data, args.out, split=args.split, n=args.n, variants=args.variant, seed=args.seed,
-            progress=lambda _: bar.update(), prior=args.prior, filter_options=_filter_options(args))
+            progress=lambda _: bar.update(), prior=args.prior, filter_options=_filter_options(args),
+            sampling_options=_sampling_options(args))
     bar.close()
     print(f"wrote {args.out}/report.md, plots and samples.rrd")
     return 0
@@ -465,6 +467,24 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
     parser.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
                         help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
                              "together stand closest (mean joint distance) to every candidate drawn (k-medoids)")
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def _temperature_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--temperature", type=_positive_float,
+                        help="scale of the sampler's noise (below 1: nearer the data, less spread; default: the "
+                             "model's own, in its config's [model.sampling]; 1 if it names none)")
+
+
+def _sampling_options(args) -> dict:
+    """What `_temperature_argument` parsed, as `evaluate`'s `sampling_options` (left out: the model's)."""
+    return {} if args.temperature is None else {"temperature": args.temperature}
 
 
 def _filter_options(args) -> dict:
@@ -613,6 +633,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--guidance-min-alpha-cumprod", type=float, default=defaults.guidance_min_alpha_cumprod,
                         help="guide only at steps whose alphas_cumprod is at least this (0: every step; "
                              "default: the model's own, 0 if it names none)")
+    _temperature_argument(sample)
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
                         help="draw more candidates, drop implausible ones, keep the best --n")
     _filter_selection_arguments(sample, defaults)
@@ -662,6 +683,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--variant", nargs="*", default=["plain", "guided", "filtered", "guided+filtered"],
                           choices=["plain", "guided", "filtered", "guided+filtered"])
     evaluate.add_argument("--prior", help="interaction prior checkpoint (adds the prior score; the filter ranks by it)")
+    _temperature_argument(evaluate)  # for every variant
     _filter_selection_arguments(evaluate, defaults)  # for the filtered variants
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--plausible-negatives", action="store_true",
@@ -681,6 +703,7 @@ def build_parser() -> argparse.ArgumentParser:
                       choices=["plain", "guided", "filtered", "guided+filtered"])
     comp.add_argument("--prior", help="interaction prior checkpoint for every run (adds the prior score; the filter "
                                       "ranks by it)")
+    _temperature_argument(comp)  # for every variant of every run
     _filter_selection_arguments(comp, defaults)  # for the filtered variants
     comp.add_argument("--seed", type=int, default=0)
     comp.add_argument("--out", required=True, help="report folder")

@@ -61,14 +61,16 @@ def _abar64(schedule: NoiseSchedule) -> np.ndarray:
     return np.cumprod(1.0 - schedule.betas.double().numpy())
 
 
-def exact_output_moments(schedule: NoiseSchedule, visited: list[int], eta: float) -> tuple[float, float]:
+def exact_output_moments(schedule: NoiseSchedule, visited: list[int], eta: float,
+                         temperature: float = 1.0) -> tuple[float, float]:
     """Mean and std of a DDIM/DDPM sampler's output for the Gaussian oracle, propagated exactly.
 
     Written from the DDIM paper's generalised update with x0_hat = E[x0 | x_t] taken from Gaussian
     conditioning (not from the library's eps -> x0 conversion): x_prev = sqrt(a') x0_hat +
-    sqrt(1 - a' - sigma^2) eps_hat + sigma z. DDPM is eta = 1 over every step."""
+    sqrt(1 - a' - sigma^2) eps_hat + temperature sigma z, from x_T ~ N(0, temperature^2). DDPM is
+    eta = 1 over every step."""
     abar = _abar64(schedule)
-    mean, var = 0.0, 1.0  # x_T ~ N(0, 1)
+    mean, var = 0.0, temperature**2
     for i, t in enumerate(visited):
         a = abar[t]
         a_prev = abar[visited[i + 1]] if i + 1 < len(visited) else 1.0
@@ -78,7 +80,7 @@ def exact_output_moments(schedule: NoiseSchedule, visited: list[int], eta: float
         # eps_hat = (x_t - sqrt(a) x0_hat) / sqrt(1 - a); collect x_prev = slope * x_t + offset
         slope = c_x0 * gain_x0 + c_eps * (1 - math.sqrt(a) * gain_x0) / math.sqrt(1 - a)
         offset = (c_x0 - c_eps * math.sqrt(a) / math.sqrt(1 - a)) * MU * (1 - math.sqrt(a) * gain_x0)
-        mean, var = slope * mean + offset, slope**2 * var + sigma2
+        mean, var = slope * mean + offset, slope**2 * var + temperature**2 * sigma2
     return mean, math.sqrt(var)
 
 
@@ -298,6 +300,39 @@ def test_ddim_all_steps_eta1_is_ddpm():
     torch.testing.assert_close(x_ddim, x_ddpm, atol=1e-4, rtol=1e-4)
     x_other = DDPMSampler(schedule).sample(oracle, SHAPE, None, generator=torch.Generator().manual_seed(8)).x0
     assert_moments(x_ddim, x_other.mean().item(), x_other.std().item())
+
+
+@pytest.mark.parametrize("sampler_kind", ["ddpm", "ddim10_eta0.5"])
+def test_a_temperature_scales_every_noise_the_sampler_draws(sampler_kind):
+    schedule = cosine_schedule(100)
+    sampler = (DDPMSampler(schedule, temperature=0.5) if sampler_kind == "ddpm"
+               else DDIMSampler(schedule, steps=10, eta=0.5, temperature=0.5))
+    x = sampler.sample(gaussian_oracle(schedule), SHAPE, None, generator=torch.Generator().manual_seed(12)).x0
+    expected = exact_output_moments(schedule, sampler.timesteps.tolist(), eta=1.0 if sampler_kind == "ddpm" else 0.5,
+                                    temperature=0.5)
+    assert_moments(x, *expected)
+    # the samples keep the data's mean and come out narrower than at temperature 1
+    assert abs(expected[0] - MU) < 0.01 and expected[1] < 0.75 * S
+
+
+def test_deterministic_ddim_at_a_temperature_shrinks_the_samples_about_the_mean_by_it():
+    """DDIM at eta 0 is an affine map of x_T (the Gaussian oracle is affine in x_t), and the
+    temperature scales only x_T: the same draws come out exactly that much nearer the map's image
+    of x_T = 0, the output mean."""
+    schedule = cosine_schedule(100)
+    oracle = gaussian_oracle(schedule)
+    draws = [DDIMSampler(schedule, steps=20, temperature=tau).sample(
+        oracle, (4096, 3), None, generator=torch.Generator().manual_seed(13)).x0 for tau in (1.0, 0.3)]
+    centre = DDIMSampler(schedule, steps=20).sample(oracle, (1, 3), None, noise=torch.zeros(1, 3)).x0
+    torch.testing.assert_close(draws[1] - centre, 0.3 * (draws[0] - centre), atol=2e-5, rtol=1e-4)
+    given = torch.randn(8, 3, generator=torch.Generator().manual_seed(14))  # given noise is used as given
+    torch.testing.assert_close(DDIMSampler(schedule, steps=20, temperature=0.3).sample(oracle, (8, 3), None, noise=given).x0,
+                               DDIMSampler(schedule, steps=20).sample(oracle, (8, 3), None, noise=given).x0)
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(DiffusionError, match="temperature"):
+            DDIMSampler(schedule, temperature=bad)
+        with pytest.raises(DiffusionError, match="temperature"):
+            DDPMSampler(schedule, temperature=bad)
 
 
 def test_ddim_eta0_is_deterministic_given_the_initial_noise():

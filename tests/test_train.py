@@ -171,13 +171,18 @@ def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
     plain = build_pose_diffusion(table, BodyParams.identity(4), ["sit_upright"])
     assert SampleSettings().for_model(plain).steps == 20  # a config naming none: DDIM-20, guided everywhere
     assert SampleSettings().for_model(plain).guidance_min_alpha_cumprod == 0.0
-    own = {**table, "sampling": {"steps": 50, "guidance_min_alpha_cumprod": 0.6}}
+    assert SampleSettings().for_model(plain).temperature == 1.0  # the model's own distribution
+    own = {**table, "sampling": {"steps": 50, "guidance_min_alpha_cumprod": 0.6, "temperature": 0.7}}
     model = build_pose_diffusion(own, BodyParams.identity(4), ["sit_upright"])
     rebuilt = PoseDiffusion.from_description(model.describe())  # what a checkpoint's config.json gives back
     resolved = SampleSettings(n=3).for_model(rebuilt)
-    assert (resolved.steps, resolved.guidance_min_alpha_cumprod, resolved.n) == (50, 0.6, 3)
-    chosen = SampleSettings(steps=7, guidance_min_alpha_cumprod=0.0).for_model(rebuilt)
-    assert (chosen.steps, chosen.guidance_min_alpha_cumprod) == (7, 0.0)
+    assert (resolved.steps, resolved.guidance_min_alpha_cumprod, resolved.temperature, resolved.n) == (50, 0.6, 0.7, 3)
+    chosen = SampleSettings(steps=7, guidance_min_alpha_cumprod=0.0, temperature=1.0).for_model(rebuilt)
+    assert (chosen.steps, chosen.guidance_min_alpha_cumprod, chosen.temperature) == (7, 0.0, 1.0)
+    with pytest.raises(ChairsGenError, match="temperature > 0"):
+        build_pose_diffusion({**table, "sampling": {"temperature": 0.0}}, BodyParams.identity(4), ["sit_upright"])
+    with pytest.raises(ChairsGenError, match="--temperature must be positive"):
+        SampleSettings(temperature=-0.5)
     with pytest.raises(ChairsGenError, match=r"\[model.sampling\]: unknown key\(s\) step"):
         build_pose_diffusion({**table, "sampling": {"step": 50}}, BodyParams.identity(4), ["sit_upright"])
     with pytest.raises(ChairsGenError, match=r"steps must lie in \[1, "):

@@ -46,14 +46,15 @@ def _ground_truth(dataset: PreparedDataset, body) -> dict[str, dict]:
 def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: str = "test", n: int = 32,
              variants=tuple(VARIANTS), prior: str | os.PathLike | None = None, states_per_object: int = 4, seed: int = 0,
              objects: list[str] | None = None, progress=None, keep_samples: bool = False,
-             filter_options: dict | None = None) -> dict:
-    """`filter_options`: SampleSettings fields for the filtered variants (e.g. `selection`,
-    `oversample`); the rest keep their defaults."""
+             filter_options: dict | None = None, sampling_options: dict | None = None) -> dict:
+    """`sampling_options`: SampleSettings fields for every variant (e.g. `temperature`);
+    `filter_options`: for the filtered variants (e.g. `selection`, `oversample`); the rest keep
+    their defaults (the model's own where it names them)."""
     from chairs_gen.body.load import load_body_model, spec_of_model_name
     from chairs_gen.sampling import (SampleSettings, check_prior_body, load_checkpoint_for_sampling, load_prior,
                                      sample_interactions)
 
-    filter_options = dict(filter_options or {})
+    filter_options, sampling_options = dict(filter_options or {}), dict(sampling_options or {})
 
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
@@ -74,7 +75,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
               "sampling": dataclasses.asdict(model.sampling),  # the model's own steps and guidance onset
               # the interaction is left open: drawn per sample from the model's head, or dropped without one
               "interaction_head": model.interaction_head is not None,
-              "filter_options": filter_options,
+              "filter_options": filter_options, "sampling_options": sampling_options,
               "objects": chosen, "articulated_objects": [o for o in chosen if dataset.object(o).num_joints],
               "variants": {}}
     samples_kept = {}
@@ -94,7 +95,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
             for pick, count, sample_seed in zip(picks, counts, sample_seeds):
                 if count == 0:
                     continue
-                options = dict(VARIANTS[variant])
+                options = {**VARIANTS[variant], **sampling_options}
                 if options["filter"]:
                     options.update(filter_options)
                 settings = SampleSettings(n=int(count), seed=int(sample_seed), **options)
@@ -178,23 +179,27 @@ def _plots(runs: dict[str, dict], variant: str, out: Path) -> list[str]:
 
 def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLike, *, split: str = "test", n: int = 16,
             variants=("plain", "guided+filtered"), seed: int = 0, progress=None, objects_in_recording: int = 3,
-            prior: str | os.PathLike | None = None, filter_options: dict | None = None) -> dict:
+            prior: str | os.PathLike | None = None, filter_options: dict | None = None,
+            sampling_options: dict | None = None) -> dict:
     """Evaluate every run on the same objects, seeds and counts; write report.md, plots, samples.rrd.
-    `prior` and `filter_options` are `evaluate`'s, the same for every run (so that every filter ranks
-    and keeps its candidates the same way)."""
+    `prior`, `filter_options` and `sampling_options` are `evaluate`'s, the same for every run (so
+    that every run is sampled, and every filter ranks and keeps its candidates, the same way)."""
     from chairs_gen.files import atomic_directory, write_text
 
     out = Path(out)
     results = {}
     for name, checkpoint in runs.items():
         results[name] = evaluate(checkpoint, data, split=split, n=n, variants=variants, seed=seed, progress=progress,
-                                 keep_samples=True, prior=prior, filter_options=filter_options)
+                                 keep_samples=True, prior=prior, filter_options=filter_options,
+                                 sampling_options=sampling_options)
     with atomic_directory(out) as tmp:
         lines = [f"# Comparison on {data} ({split} split, {n} samples per object, seed {seed})", ""]
         for name, checkpoint in runs.items():
             lines.append(f"- **{name}**: `{checkpoint}`")
         if prior is not None:
             lines.append(f"- interaction prior (its score for every run; the filter ranks by it): `{prior}`")
+        if sampling_options:
+            lines.append("- sampling, every run: " + ", ".join(f"{k} {v}" for k, v in sampling_options.items()))
         if any(VARIANTS[v]["filter"] for v in variants):
             options = ", ".join(f"{k} {v}" for k, v in (filter_options or {}).items()) or "the defaults"
             ranking = "the prior's score" if prior is not None else "no prior (penetration and contact only)"

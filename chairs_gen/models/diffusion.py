@@ -9,7 +9,7 @@ The pieces are independent of the network, in the manner of `diffusers` schedule
   an opaque object handed through unchanged. Networks meant for classifier-free guidance also
   take a keyword `drop_condition` (see `ClassifierFreeGuidance`).
 - Samplers (`DDPMSampler`, `DDIMSampler`) share `sample(eps_model, shape, condition, ...)` and
-  return a `SampleResult`. `ClassifierFreeGuidance` wraps a network into another eps_model;
+  return a `SampleResult`; both take a `temperature` that scales the noise they draw (`Sampler`). `ClassifierFreeGuidance` wraps a network into another eps_model;
   `PhysicsGuidance` is the optional `guidance` hook of `sample`.
 - `diffusion_loss` is the MSE used in training, against the noise (epsilon prediction, DDPM's)
   or against v = sqrt(abar_t) eps - sqrt(1 - abar_t) x0 (`prediction="v"`, Salimans & Ho 2022).
@@ -428,6 +428,12 @@ def _clip(x0: Tensor, clip_x0: tuple[float, float] | None) -> Tensor:
     return x0 if clip_x0 is None else x0.clamp(clip_x0[0], clip_x0[1])
 
 
+def _check_temperature(temperature: float) -> float:
+    if not (math.isfinite(temperature) and temperature > 0):
+        raise DiffusionError(f"the sampling temperature must be finite and > 0, got {temperature}")
+    return float(temperature)
+
+
 def _check_clip_range(clip_x0: tuple[float, float] | None) -> tuple[float, float] | None:
     if clip_x0 is None:
         return None
@@ -441,9 +447,17 @@ class Sampler(ABC):
     """The loop shared by the samplers: start from noise, apply `_step` once per planned step.
 
     A sampler plans its steps (`_plan`, one entry per step, plain Python numbers so the loop does
-    not synchronise with an accelerator) and implements `_step` for one entry."""
+    not synchronise with an accelerator) and implements `_step` for one entry.
+
+    `temperature` scales every noise the sampler draws: the starting x_T and each step's added
+    noise (for deterministic DDIM only x_T), as in reduced-temperature sampling of flows (Kingma &
+    Dhariwal 2018, Glow). Below 1 it trades spread for typicality: a model whose distribution is
+    wider than the data's (the shipped pose model's placements are) lands nearer the data, and
+    its samples cover it better (docs/results.md, 2026-12-17 20:39). 1 is the model's own
+    distribution."""
 
     schedule: NoiseSchedule
+    temperature: float = 1.0
 
     @property
     @abstractmethod
@@ -472,12 +486,13 @@ class Sampler(ABC):
                record_trajectory: bool = False, noise: Tensor | None = None) -> SampleResult:
         """Draw samples of `shape` (B, ...) on the schedule's device.
 
-        noise: the starting x_T (default: drawn from `generator`, which then also draws each
-        step's noise). Runs under no_grad; guidance takes its own gradients."""
+        noise: the starting x_T, used as given (default: drawn from `generator` and scaled by the
+        temperature; the generator also draws each step's noise). Runs under no_grad; guidance
+        takes its own gradients."""
         shape = tuple(int(n) for n in shape)
         device = self.schedule.device
         if noise is None:
-            x = _randn(shape, generator, device)
+            x = self.temperature * _randn(shape, generator, device)
         else:
             if tuple(noise.shape) != shape:
                 raise ValueError(f"noise has shape {tuple(noise.shape)}, expected {shape}")
@@ -496,12 +511,15 @@ class DDPMSampler(Sampler):
     x_{t-1} = mean(x0_hat, x_t) [- variance * guidance(mean, t)] + sqrt(beta-tilde_t) z, no noise at
     t = 0, where x0_hat comes from the predicted noise and is clipped to `clip_x0` if given."""
 
-    def __init__(self, schedule: NoiseSchedule, clip_x0: tuple[float, float] | None = None):
+    def __init__(self, schedule: NoiseSchedule, clip_x0: tuple[float, float] | None = None,
+                 temperature: float = 1.0):
         self.schedule = schedule
         self.clip_x0 = _check_clip_range(clip_x0)
+        self.temperature = _check_temperature(temperature)
 
     def __repr__(self) -> str:
-        return f"DDPMSampler(steps={self.schedule.num_steps}, clip_x0={self.clip_x0})"
+        return (f"DDPMSampler(steps={self.schedule.num_steps}, clip_x0={self.clip_x0}, "
+                f"temperature={self.temperature})")
 
     @property
     def timesteps(self) -> Tensor:
@@ -519,7 +537,7 @@ class DDPMSampler(Sampler):
             return mean  # beta-tilde_0 = 0: no noise, and guidance would not move the mean
         if guidance is not None:
             mean = mean - variance * guidance(mean, t)
-        return mean + (0.5 * log_variance).exp() * _randn(x.shape, generator, x.device)
+        return mean + self.temperature * (0.5 * log_variance).exp() * _randn(x.shape, generator, x.device)
 
 
 @dataclass(frozen=True)
@@ -548,7 +566,7 @@ class DDIMSampler(Sampler):
     """
 
     def __init__(self, schedule: NoiseSchedule, steps: int = 20, eta: float = 0.0,
-                 clip_x0: tuple[float, float] | None = None):
+                 clip_x0: tuple[float, float] | None = None, temperature: float = 1.0):
         if not 1 <= steps <= schedule.num_steps:
             raise DiffusionError(f"DDIM steps must lie in [1, {schedule.num_steps}] (the schedule's steps), got {steps}")
         if not (math.isfinite(eta) and eta >= 0):
@@ -557,9 +575,11 @@ class DDIMSampler(Sampler):
         self.steps = int(steps)
         self.eta = float(eta)
         self.clip_x0 = _check_clip_range(clip_x0)
+        self.temperature = _check_temperature(temperature)
 
     def __repr__(self) -> str:
-        return f"DDIMSampler(steps={self.steps}/{self.schedule.num_steps}, eta={self.eta}, clip_x0={self.clip_x0})"
+        return (f"DDIMSampler(steps={self.steps}/{self.schedule.num_steps}, eta={self.eta}, clip_x0={self.clip_x0}, "
+                f"temperature={self.temperature})")
 
     def _steps_ascending(self) -> list[int]:
         # round(i (T-1) / (steps-1)), i = 0..steps-1, in integer arithmetic (round half up): the
@@ -609,7 +629,7 @@ class DDIMSampler(Sampler):
         if guidance is not None and entry.jump_variance > 0:
             mean = mean - entry.jump_variance * guidance(mean, t)
         if entry.sigma > 0:
-            mean = mean + entry.sigma * _randn(x.shape, generator, x.device)
+            mean = mean + self.temperature * entry.sigma * _randn(x.shape, generator, x.device)
         return mean
 
 

@@ -35,7 +35,7 @@ NONE_LABEL = "none"  # interaction index 0
 
 @dataclass(frozen=True)
 class SamplingDefaults:
-    """How the model is sampled unless the user says otherwise: both depend on its schedule.
+    """How the model is sampled unless the user says otherwise: they depend on its schedule and fit.
 
     SceneDiffuser's schedule keeps alphas_cumprod >= 0.60, so DDIM-20 guided at every step suits
     it; a schedule that reaches noise wants more steps and guidance only on its low-noise ones
@@ -43,6 +43,8 @@ class SamplingDefaults:
 
     steps: int = 20  # DDIM steps
     guidance_min_alpha_cumprod: float = 0.0  # physics guidance only where alphas_cumprod >= this
+    # the samplers' noise scale (`diffusion.Sampler`); below 1 the samples keep nearer the data
+    temperature: float = 1.0
 
 
 @dataclass
@@ -99,9 +101,10 @@ class PoseDiffusion(nn.Module):
                                                  "[model.denoiser]"))
         self.schedule = make_schedule(config)
         self.sampling = config_from_dict(SamplingDefaults, config.sampling, "[model.sampling]")
-        if not 1 <= self.sampling.steps <= config.steps or not 0.0 <= self.sampling.guidance_min_alpha_cumprod <= 1.0:
-            raise ChairsGenError(f"[model.sampling]: steps must lie in [1, {config.steps}] and "
-                                 f"guidance_min_alpha_cumprod in [0, 1], got {self.sampling}")
+        if (not 1 <= self.sampling.steps <= config.steps or not 0.0 <= self.sampling.guidance_min_alpha_cumprod <= 1.0
+                or not self.sampling.temperature > 0):
+            raise ChairsGenError(f"[model.sampling]: steps must lie in [1, {config.steps}], "
+                                 f"guidance_min_alpha_cumprod in [0, 1] and temperature > 0, got {self.sampling}")
         # the loss weight of each token entry: 0 for padding, translation_weight for transl, else 1
         loss_weights = tokenizer.valid.float() + (config.translation_weight - 1.0) * tokenizer.translation.float()
         self.register_buffer("loss_weights", loss_weights, persistent=False)
