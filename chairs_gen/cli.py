@@ -215,7 +215,8 @@ def cmd_sample(args) -> int:
     settings = SampleSettings(n=args.n, interaction=args.interaction, sampler=args.sampler, steps=args.steps,
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
                               guidance_min_alpha_cumprod=args.guidance_min_alpha_cumprod,
-                              temperature=args.temperature, filter=args.filter, oversample=args.oversample, max_penetration=args.max_penetration,
+                              temperature=args.temperature, filter=args.filter, oversample=args.oversample,
+                              max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
                               max_prior_score=args.max_prior_score, selection=args.selection, refine=args.refine,
                               seed=args.seed, trajectory=args.trajectory).for_model(model)
@@ -318,6 +319,8 @@ def _evaluate_prior(args) -> int:
 
     if args.prior:
         raise ChairsGenError("--prior goes with a diffusion --checkpoint; this checkpoint is itself a prior")
+    if args.temperature is not None:
+        raise ChairsGenError("--temperature goes with a diffusion --checkpoint; a prior is not sampled")
     result = evaluate_prior(args.checkpoint, args.data, args.split, seed=NEGATIVES_SEED + args.seed,
                             progress=not args.quiet, plausible_negatives=args.plausible_negatives)
     print(f"prior on the {result['split']} split: {result['pairs']} pairs, AUROC {result['auroc']:.3f}, "

@@ -71,8 +71,10 @@ class SampleSettings:
             raise ChairsGenError(f"unknown selection {self.selection!r}; choose one of {', '.join(SELECTIONS)}")
         if self.n <= 0 or (self.steps is not None and self.steps <= 0) or self.oversample < 1:
             raise ChairsGenError("--n and --steps must be positive and the oversampling at least 1")
-        if self.temperature is not None and not (math.isfinite(self.temperature) and self.temperature > 0):
-            raise ChairsGenError(f"--temperature must be positive, got {self.temperature}")
+        if self.temperature is not None:
+            from chairs_gen.models.diffusion import check_temperature
+
+            check_temperature(self.temperature)
         if self.guidance_min_alpha_cumprod is not None and not 0.0 <= self.guidance_min_alpha_cumprod <= 1.0:
             raise ChairsGenError(f"--guidance-min-alpha-cumprod must lie in [0, 1], got {self.guidance_min_alpha_cumprod}")
 

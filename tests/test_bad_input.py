@@ -104,3 +104,12 @@ def test_unsupported_and_missing_files(tmp_path):
     (tmp_path / "notes.txt").write_text("hello")
     assert_clean_error(run_cli("objects", "info", str(tmp_path / "notes.txt")), "unsupported object file")
     assert_clean_error(run_cli("objects", "info", str(tmp_path / "nothing.urdf")), "no such file")
+
+
+def test_evaluate_options_cannot_override_what_a_variant_sets(tmp_path):
+    from chairs_gen.errors import ChairsGenError
+    from chairs_gen.eval.evaluate import evaluate
+
+    for options in ({"sampling_options": {"guidance": False}}, {"filter_options": {"filter": True}}):
+        with pytest.raises(ChairsGenError, match="what the variants set"):
+            evaluate(tmp_path / "no_checkpoint", tmp_path / "no_data", **options)

@@ -311,8 +311,8 @@ def test_a_temperature_scales_every_noise_the_sampler_draws(sampler_kind):
     expected = exact_output_moments(schedule, sampler.timesteps.tolist(), eta=1.0 if sampler_kind == "ddpm" else 0.5,
                                     temperature=0.5)
     assert_moments(x, *expected)
-    # the samples keep the data's mean and come out narrower than at temperature 1
-    assert abs(expected[0] - MU) < 0.01 and expected[1] < 0.75 * S
+    # the samples keep the data's mean and come out narrower than the data
+    assert abs(x.mean().item() - MU) < 0.01 and x.std().item() < 0.75 * S
 
 
 def test_deterministic_ddim_at_a_temperature_shrinks_the_samples_about_the_mean_by_it():

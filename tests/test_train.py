@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -164,7 +165,7 @@ def test_every_shipped_recipe_loads_and_builds(path):
 def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
     from chairs_gen.body.params import BodyParams
     from chairs_gen.models.pose_diffusion import PoseDiffusion, build_pose_diffusion
-    from chairs_gen.sampling import SampleSettings
+    from chairs_gen.sampling import SAMPLERS, SampleSettings, sampler_and_guidance
     from chairs_gen.train.config import load_recipe
 
     table = load_recipe(ROOT / "training" / "smoke.toml").model
@@ -179,9 +180,15 @@ def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
     assert (resolved.steps, resolved.guidance_min_alpha_cumprod, resolved.temperature, resolved.n) == (50, 0.6, 0.7, 3)
     chosen = SampleSettings(steps=7, guidance_min_alpha_cumprod=0.0, temperature=1.0).for_model(rebuilt)
     assert (chosen.steps, chosen.guidance_min_alpha_cumprod, chosen.temperature) == (7, 0.0, 1.0)
-    with pytest.raises(ChairsGenError, match="temperature > 0"):
-        build_pose_diffusion({**table, "sampling": {"temperature": 0.0}}, BodyParams.identity(4), ["sit_upright"])
-    with pytest.raises(ChairsGenError, match="--temperature must be positive"):
+    # the sampler built for the settings draws at the model's temperature, either kind
+    for kind in SAMPLERS:
+        sampler, _ = sampler_and_guidance(rebuilt, None, None, None, replace(resolved, sampler=kind, guidance=False))
+        assert sampler.temperature == 0.7
+    for bad, message in ((0.0, "must be finite and > 0"), (float("inf"), "must be finite and > 0"),
+                         ("warm", "expected a number")):
+        with pytest.raises(ChairsGenError, match=message):
+            build_pose_diffusion({**table, "sampling": {"temperature": bad}}, BodyParams.identity(4), ["sit_upright"])
+    with pytest.raises(ChairsGenError, match="temperature must be finite and > 0"):
         SampleSettings(temperature=-0.5)
     with pytest.raises(ChairsGenError, match=r"\[model.sampling\]: unknown key\(s\) step"):
         build_pose_diffusion({**table, "sampling": {"step": 50}}, BodyParams.identity(4), ["sit_upright"])

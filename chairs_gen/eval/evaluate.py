@@ -55,6 +55,8 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
                                      sample_interactions)
 
     filter_options, sampling_options = dict(filter_options or {}), dict(sampling_options or {})
+    if {"guidance", "filter"} & (set(filter_options) | set(sampling_options)):
+        raise ChairsGenError("guidance and filter are what the variants set; choose them with `variants`")
 
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
@@ -177,6 +179,10 @@ def _plots(runs: dict[str, dict], variant: str, out: Path) -> list[str]:
     return written
 
 
+def _format_options(options: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in options.items())
+
+
 def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLike, *, split: str = "test", n: int = 16,
             variants=("plain", "guided+filtered"), seed: int = 0, progress=None, objects_in_recording: int = 3,
             prior: str | os.PathLike | None = None, filter_options: dict | None = None,
@@ -199,9 +205,9 @@ def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLik
         if prior is not None:
             lines.append(f"- interaction prior (its score for every run; the filter ranks by it): `{prior}`")
         if sampling_options:
-            lines.append("- sampling, every run: " + ", ".join(f"{k} {v}" for k, v in sampling_options.items()))
+            lines.append(f"- sampling, every run: {_format_options(sampling_options)}")
         if any(VARIANTS[v]["filter"] for v in variants):
-            options = ", ".join(f"{k} {v}" for k, v in (filter_options or {}).items()) or "the defaults"
+            options = _format_options(filter_options or {}) or "the defaults"
             ranking = "the prior's score" if prior is not None else "no prior (penetration and contact only)"
             lines.append(f"- filter: ranked with {ranking}; {options}")
         for variant in variants:

@@ -48,7 +48,7 @@ __all__ = [
     "NoiseSchedule", "linear_schedule", "cosine_schedule",
     "EpsModel", "Guidance", "ClassifierFreeGuidance", "PhysicsGuidance", "LowNoiseGuidance",
     "SampleResult", "Sampler", "DDPMSampler", "DDIMSampler",
-    "diffusion_loss", "PREDICTIONS", "EpsilonFromV", "DiffusionError",
+    "diffusion_loss", "PREDICTIONS", "EpsilonFromV", "DiffusionError", "check_temperature",
 ]
 
 PREDICTIONS = ("epsilon", "v")  # what a network predicts: the noise, or v (see the module docstring)
@@ -428,8 +428,10 @@ def _clip(x0: Tensor, clip_x0: tuple[float, float] | None) -> Tensor:
     return x0 if clip_x0 is None else x0.clamp(clip_x0[0], clip_x0[1])
 
 
-def _check_temperature(temperature: float) -> float:
-    if not (math.isfinite(temperature) and temperature > 0):
+def check_temperature(temperature: float) -> float:
+    """`temperature` as a float, or a DiffusionError unless it is a finite number > 0."""
+    if isinstance(temperature, bool) or not isinstance(temperature, (int, float)) or not (
+            math.isfinite(temperature) and temperature > 0):
         raise DiffusionError(f"the sampling temperature must be finite and > 0, got {temperature}")
     return float(temperature)
 
@@ -450,7 +452,7 @@ class Sampler(ABC):
     not synchronise with an accelerator) and implements `_step` for one entry.
 
     `temperature` scales every noise the sampler draws: the starting x_T and each step's added
-    noise (for deterministic DDIM only x_T), as in reduced-temperature sampling of flows (Kingma &
+    noise (for deterministic DDIM only x_T; a starting `noise` given to `sample` is used as given), as in reduced-temperature sampling of flows (Kingma &
     Dhariwal 2018, Glow). Below 1 it trades spread for typicality: a model whose distribution is
     wider than the data's (the shipped pose model's placements are) lands nearer the data, and
     its samples cover it better (docs/results.md, 2026-12-17 20:39). 1 is the model's own
@@ -515,7 +517,7 @@ class DDPMSampler(Sampler):
                  temperature: float = 1.0):
         self.schedule = schedule
         self.clip_x0 = _check_clip_range(clip_x0)
-        self.temperature = _check_temperature(temperature)
+        self.temperature = check_temperature(temperature)
 
     def __repr__(self) -> str:
         return (f"DDPMSampler(steps={self.schedule.num_steps}, clip_x0={self.clip_x0}, "
@@ -575,7 +577,7 @@ class DDIMSampler(Sampler):
         self.steps = int(steps)
         self.eta = float(eta)
         self.clip_x0 = _check_clip_range(clip_x0)
-        self.temperature = _check_temperature(temperature)
+        self.temperature = check_temperature(temperature)
 
     def __repr__(self) -> str:
         return (f"DDIMSampler(steps={self.steps}/{self.schedule.num_steps}, eta={self.eta}, clip_x0={self.clip_x0}, "

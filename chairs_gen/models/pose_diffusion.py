@@ -23,8 +23,8 @@ from chairs_gen.data.prepared import MAX_JOINTS
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.models.denoiser import (NO_INTERACTION, Condition, DenoiserConfig, PoseDenoiser, SceneDiffuserConfig,
                                         SceneDiffuserDenoiser)
-from chairs_gen.models.diffusion import (PREDICTIONS, EpsilonFromV, NoiseSchedule, cosine_schedule, diffusion_loss,
-                                       linear_schedule)
+from chairs_gen.models.diffusion import (PREDICTIONS, EpsilonFromV, NoiseSchedule, check_temperature, cosine_schedule,
+                                       diffusion_loss, linear_schedule)
 from chairs_gen.models.interaction_head import InteractionHead
 from chairs_gen.models.pointnet2 import PointNet2Config, PointNet2Encoder
 
@@ -101,10 +101,10 @@ class PoseDiffusion(nn.Module):
                                                  "[model.denoiser]"))
         self.schedule = make_schedule(config)
         self.sampling = config_from_dict(SamplingDefaults, config.sampling, "[model.sampling]")
-        if (not 1 <= self.sampling.steps <= config.steps or not 0.0 <= self.sampling.guidance_min_alpha_cumprod <= 1.0
-                or not self.sampling.temperature > 0):
-            raise ChairsGenError(f"[model.sampling]: steps must lie in [1, {config.steps}], "
-                                 f"guidance_min_alpha_cumprod in [0, 1] and temperature > 0, got {self.sampling}")
+        if not 1 <= self.sampling.steps <= config.steps or not 0.0 <= self.sampling.guidance_min_alpha_cumprod <= 1.0:
+            raise ChairsGenError(f"[model.sampling]: steps must lie in [1, {config.steps}] and "
+                                 f"guidance_min_alpha_cumprod in [0, 1], got {self.sampling}")
+        check_temperature(self.sampling.temperature)
         # the loss weight of each token entry: 0 for padding, translation_weight for transl, else 1
         loss_weights = tokenizer.valid.float() + (config.translation_weight - 1.0) * tokenizer.translation.float()
         self.register_buffer("loss_weights", loss_weights, persistent=False)
