@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import collections
 import json
-import math
 import os
 import sys
 import warnings
@@ -472,15 +471,17 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                              "together stand closest (mean joint distance) to every candidate drawn (k-medoids)")
 
 
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
-    return value
+def _temperature(text: str) -> float:
+    from chairs_gen.models.diffusion import DiffusionError, check_temperature
+
+    try:
+        return check_temperature(float(text))
+    except (ValueError, DiffusionError):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}") from None
 
 
 def _temperature_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--temperature", type=_positive_float,
+    parser.add_argument("--temperature", type=_temperature,
                         help="scale of the sampler's noise (below 1: nearer the data, less spread; default: the "
                              "model's own, in its config's [model.sampling]; 1 if it names none)")
 

@@ -113,3 +113,10 @@ def test_evaluate_options_cannot_override_what_a_variant_sets(tmp_path):
     for options in ({"sampling_options": {"guidance": False}}, {"filter_options": {"filter": True}}):
         with pytest.raises(ChairsGenError, match="what the variants set"):
             evaluate(tmp_path / "no_checkpoint", tmp_path / "no_data", **options)
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "warm"])
+def test_a_bad_temperature_is_a_one_line_error(value):
+    result = run_cli("sample", "--object", "anything", "--temperature", value)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert f"--temperature: must be a finite number > 0, got {value}" in result.stderr

@@ -9,8 +9,9 @@ The pieces are independent of the network, in the manner of `diffusers` schedule
   an opaque object handed through unchanged. Networks meant for classifier-free guidance also
   take a keyword `drop_condition` (see `ClassifierFreeGuidance`).
 - Samplers (`DDPMSampler`, `DDIMSampler`) share `sample(eps_model, shape, condition, ...)` and
-  return a `SampleResult`; both take a `temperature` that scales the noise they draw (`Sampler`). `ClassifierFreeGuidance` wraps a network into another eps_model;
-  `PhysicsGuidance` is the optional `guidance` hook of `sample`.
+  return a `SampleResult`; both take a `temperature` that scales the noise they draw (`Sampler`).
+  `ClassifierFreeGuidance` wraps a network into another eps_model; `PhysicsGuidance` is the
+  optional `guidance` hook of `sample`.
 - `diffusion_loss` is the MSE used in training, against the noise (epsilon prediction, DDPM's)
   or against v = sqrt(abar_t) eps - sqrt(1 - abar_t) x0 (`prediction="v"`, Salimans & Ho 2022).
   A v-network enters the samplers through `EpsilonFromV`, which makes it an eps_model.
@@ -451,9 +452,9 @@ class Sampler(ABC):
     A sampler plans its steps (`_plan`, one entry per step, plain Python numbers so the loop does
     not synchronise with an accelerator) and implements `_step` for one entry.
 
-    `temperature` scales every noise the sampler draws: the starting x_T and each step's added
-    noise (for deterministic DDIM only x_T; a starting `noise` given to `sample` is used as given), as in reduced-temperature sampling of flows (Kingma &
-    Dhariwal 2018, Glow). Below 1 it trades spread for typicality: a model whose distribution is
+    `temperature` scales every noise the sampler draws (`_noise`): the starting x_T and each step's
+    added noise (for deterministic DDIM only x_T; a starting `noise` given to `sample` is used as
+    given), as in reduced-temperature sampling of flows (Kingma & Dhariwal 2018, Glow). Below 1 it trades spread for typicality: a model whose distribution is
     wider than the data's (the shipped pose model's placements are) lands nearer the data, and
     its samples cover it better (docs/results.md, 2026-12-17 20:39). 1 is the model's own
     distribution."""
@@ -475,6 +476,10 @@ class Sampler(ABC):
               generator: torch.Generator | None, guidance: Guidance | None) -> Tensor:
         """x after the step of `entry`."""
 
+    def _noise(self, shape: Sequence[int], generator: torch.Generator | None, device: torch.device) -> Tensor:
+        """Standard normal noise at the sampler's temperature."""
+        return self.temperature * _randn(shape, generator, device)
+
     def _predict(self, eps_model: EpsModel, x: Tensor, t: Tensor, condition: Any) -> Tensor:
         eps = eps_model(x, t, condition)
         if eps.shape != x.shape:
@@ -494,7 +499,7 @@ class Sampler(ABC):
         shape = tuple(int(n) for n in shape)
         device = self.schedule.device
         if noise is None:
-            x = self.temperature * _randn(shape, generator, device)
+            x = self._noise(shape, generator, device)
         else:
             if tuple(noise.shape) != shape:
                 raise ValueError(f"noise has shape {tuple(noise.shape)}, expected {shape}")
@@ -539,7 +544,7 @@ class DDPMSampler(Sampler):
             return mean  # beta-tilde_0 = 0: no noise, and guidance would not move the mean
         if guidance is not None:
             mean = mean - variance * guidance(mean, t)
-        return mean + self.temperature * (0.5 * log_variance).exp() * _randn(x.shape, generator, x.device)
+        return mean + (0.5 * log_variance).exp() * self._noise(x.shape, generator, x.device)
 
 
 @dataclass(frozen=True)
@@ -631,7 +636,7 @@ class DDIMSampler(Sampler):
         if guidance is not None and entry.jump_variance > 0:
             mean = mean - entry.jump_variance * guidance(mean, t)
         if entry.sigma > 0:
-            mean = mean + self.temperature * entry.sigma * _randn(x.shape, generator, x.device)
+            mean = mean + entry.sigma * self._noise(x.shape, generator, x.device)
         return mean
 
 
