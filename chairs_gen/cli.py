@@ -214,7 +214,8 @@ def cmd_sample(args) -> int:
     settings = SampleSettings(n=args.n, interaction=args.interaction, sampler=args.sampler, steps=args.steps,
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
                               guidance_min_alpha_cumprod=args.guidance_min_alpha_cumprod,
-                              temperature=args.temperature, filter=args.filter, oversample=args.oversample,
+                              temperature=args.temperature, translation_temperature=args.translation_temperature,
+                              filter=args.filter, oversample=args.oversample,
                               max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
                               max_prior_score=args.max_prior_score, selection=args.selection, refine=args.refine,
@@ -318,8 +319,9 @@ def _evaluate_prior(args) -> int:
 
     if args.prior:
         raise ChairsGenError("--prior goes with a diffusion --checkpoint; this checkpoint is itself a prior")
-    if args.temperature is not None:
-        raise ChairsGenError("--temperature goes with a diffusion --checkpoint; a prior is not sampled")
+    if _sampling_options(args):
+        raise ChairsGenError("--temperature and --translation-temperature go with a diffusion --checkpoint; "
+                             "a prior is not sampled")
     result = evaluate_prior(args.checkpoint, args.data, args.split, seed=NEGATIVES_SEED + args.seed,
                             progress=not args.quiet, plausible_negatives=args.plausible_negatives)
     print(f"prior on the {result['split']} split: {result['pairs']} pairs, AUROC {result['auroc']:.3f}, "
@@ -480,15 +482,23 @@ def _temperature(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}") from None
 
 
-def _temperature_argument(parser: argparse.ArgumentParser) -> None:
+def _temperature_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--temperature", type=_temperature,
-                        help="scale of the sampler's noise (below 1: nearer the data, less spread; default: the "
-                             "model's own, in its config's [model.sampling]; 1 if it names none)")
+                        help="scale of the sampler's noise on the body's rotations and shape, and on its translation "
+                             "unless --translation-temperature or the model says otherwise (below 1: nearer the "
+                             "data, less spread; default: the model's own, in its config's [model.sampling]; 1 if "
+                             "it names none)")
+    parser.add_argument("--translation-temperature", type=_temperature,
+                        help="scale of the sampler's noise on the body's translation alone (default: the model's; "
+                             "where it names none, --temperature)")
+
+
+TEMPERATURE_OPTIONS = ("temperature", "translation_temperature")
 
 
 def _sampling_options(args) -> dict:
-    """What `_temperature_argument` parsed, as `evaluate`'s `sampling_options` (left out: the model's)."""
-    return {} if args.temperature is None else {"temperature": args.temperature}
+    """What `_temperature_arguments` parsed, as `evaluate`'s `sampling_options` (left out: the model's)."""
+    return {name: getattr(args, name) for name in TEMPERATURE_OPTIONS if getattr(args, name) is not None}
 
 
 def _filter_options(args) -> dict:
@@ -637,7 +647,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--guidance-min-alpha-cumprod", type=float, default=defaults.guidance_min_alpha_cumprod,
                         help="guide only at steps whose alphas_cumprod is at least this (0: every step; "
                              "default: the model's own, 0 if it names none)")
-    _temperature_argument(sample)
+    _temperature_arguments(sample)
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
                         help="draw more candidates, drop implausible ones, keep the best --n")
     _filter_selection_arguments(sample, defaults)
@@ -687,7 +697,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--variant", nargs="*", default=["plain", "guided", "filtered", "guided+filtered"],
                           choices=["plain", "guided", "filtered", "guided+filtered"])
     evaluate.add_argument("--prior", help="interaction prior checkpoint (adds the prior score; the filter ranks by it)")
-    _temperature_argument(evaluate)  # for every variant
+    _temperature_arguments(evaluate)  # for every variant
     _filter_selection_arguments(evaluate, defaults)  # for the filtered variants
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--plausible-negatives", action="store_true",
@@ -707,7 +717,7 @@ def build_parser() -> argparse.ArgumentParser:
                       choices=["plain", "guided", "filtered", "guided+filtered"])
     comp.add_argument("--prior", help="interaction prior checkpoint for every run (adds the prior score; the filter "
                                       "ranks by it)")
-    _temperature_argument(comp)  # for every variant of every run
+    _temperature_arguments(comp)  # for every variant of every run
     _filter_selection_arguments(comp, defaults)  # for the filtered variants
     comp.add_argument("--seed", type=int, default=0)
     comp.add_argument("--out", required=True, help="report folder")

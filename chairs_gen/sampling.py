@@ -45,6 +45,8 @@ class SampleSettings:
     steps: int | None = None  # DDIM steps (DDPM always runs the whole schedule); None: the model's
     eta: float = 0.0
     temperature: float | None = None  # the samplers' noise scale (`diffusion.Sampler`); None: the model's
+    # the body translation's alone; None: the model's, and where it names none, `temperature`
+    translation_temperature: float | None = None
     cfg_scale: float = 1.0  # classifier-free guidance; 1: plain conditional
     guidance: bool = True  # physics guidance (penetration + contact through the body and the SDF)
     guidance_scale: float = 100.0  # measured best of 10 / 100 / 1000 on the chairs-like test objects
@@ -71,18 +73,23 @@ class SampleSettings:
             raise ChairsGenError(f"unknown selection {self.selection!r}; choose one of {', '.join(SELECTIONS)}")
         if self.n <= 0 or (self.steps is not None and self.steps <= 0) or self.oversample < 1:
             raise ChairsGenError("--n and --steps must be positive and the oversampling at least 1")
-        if self.temperature is not None:
-            from chairs_gen.models.diffusion import check_temperature
+        from chairs_gen.models.diffusion import check_temperature
 
-            check_temperature(self.temperature)
+        for temperature in (self.temperature, self.translation_temperature):
+            if temperature is not None:
+                check_temperature(temperature)
         if self.guidance_min_alpha_cumprod is not None and not 0.0 <= self.guidance_min_alpha_cumprod <= 1.0:
             raise ChairsGenError(f"--guidance-min-alpha-cumprod must lie in [0, 1], got {self.guidance_min_alpha_cumprod}")
 
     def for_model(self, model) -> "SampleSettings":
         """These settings with what is left open (None) taken from the model's sampling defaults."""
         defaults = model.sampling
+        temperature = defaults.temperature if self.temperature is None else self.temperature
+        translation_temperature = next(value for value in (self.translation_temperature,
+                                                           defaults.translation_temperature, temperature)
+                                       if value is not None)
         return replace(self, steps=defaults.steps if self.steps is None else self.steps,
-                       temperature=defaults.temperature if self.temperature is None else self.temperature,
+                       temperature=temperature, translation_temperature=translation_temperature,
                        guidance_min_alpha_cumprod=(defaults.guidance_min_alpha_cumprod
                                                    if self.guidance_min_alpha_cumprod is None
                                                    else self.guidance_min_alpha_cumprod))
@@ -204,8 +211,9 @@ def sampler_and_guidance(model, body: BodyModel, obj: ArticulatedObject, state: 
     from chairs_gen.models.diffusion import DDIMSampler, DDPMSampler, LowNoiseGuidance, PhysicsGuidance
     from chairs_gen.models.guidance import InteractionObjective
 
-    sampler = (DDIMSampler(model.schedule, steps=settings.steps, eta=settings.eta, temperature=settings.temperature)
-               if settings.sampler == "ddim" else DDPMSampler(model.schedule, temperature=settings.temperature))
+    temperature = model.sampling_temperature(settings.temperature, settings.translation_temperature)
+    sampler = (DDIMSampler(model.schedule, steps=settings.steps, eta=settings.eta, temperature=temperature)
+               if settings.sampler == "ddim" else DDPMSampler(model.schedule, temperature=temperature))
     if not settings.guidance:
         return sampler, None
     objective = InteractionObjective(body, model.tokenizer, obj, state[None])

@@ -116,7 +116,8 @@ def test_evaluate_options_cannot_override_what_a_variant_sets(tmp_path):
 
 
 @pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "warm"])
-def test_a_bad_temperature_is_a_one_line_error(value):
-    result = run_cli("sample", "--object", "anything", "--temperature", value)
+@pytest.mark.parametrize("option", ["--temperature", "--translation-temperature"])
+def test_a_bad_temperature_is_a_one_line_error(option, value):
+    result = run_cli("sample", "--object", "anything", option, value)
     assert result.returncode == 2 and "Traceback" not in result.stderr
-    assert f"--temperature: must be a finite number > 0, got {value}" in result.stderr
+    assert f"{option}: must be a finite number > 0, got {value}" in result.stderr

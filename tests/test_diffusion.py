@@ -335,6 +335,30 @@ def test_deterministic_ddim_at_a_temperature_shrinks_the_samples_about_the_mean_
             DDPMSampler(schedule, temperature=bad)
 
 
+@pytest.mark.parametrize("sampler_kind", ["ddpm", "ddim10_eta0.5"])
+def test_a_temperature_per_entry_gives_each_entry_the_spread_of_its_own_temperature(sampler_kind):
+    """A (2, 3) tensor of temperatures over samples of shape (B, 2, 3): each entry's samples have
+    the exact moments of a sampler run at that entry's temperature alone, and the entries'
+    draws stay independent of each other."""
+    schedule = cosine_schedule(100)
+    temperatures = torch.tensor([[1.0, 0.5, 0.3], [0.8, 1.0, 0.5]])
+    sampler = (DDPMSampler(schedule, temperature=temperatures) if sampler_kind == "ddpm"
+               else DDIMSampler(schedule, steps=10, eta=0.5, temperature=temperatures))
+    x = sampler.sample(gaussian_oracle(schedule), (12000, 2, 3), None, generator=torch.Generator().manual_seed(15)).x0
+    eta = 1.0 if sampler_kind == "ddpm" else 0.5
+    for row in range(2):
+        for column in range(3):
+            tau = temperatures[row, column].item()
+            assert_moments(x[:, row, column], *exact_output_moments(schedule, sampler.timesteps.tolist(), eta, tau))
+    entries = x.reshape(len(x), -1)
+    correlation = torch.corrcoef(entries.T) - torch.eye(6)
+    assert correlation.abs().max() < 0.05  # 12k draws: each |r| has a standard error of ~0.009
+    assert "per entry (2, 3) in [0.3, 1]" in repr(sampler)
+    for bad in (torch.tensor([1.0, 0.0]), torch.tensor([[float("nan")]]), torch.tensor([])):
+        with pytest.raises(DiffusionError, match="temperatures must be finite and > 0"):
+            DDIMSampler(schedule, temperature=bad)
+
+
 def test_ddim_eta0_is_deterministic_given_the_initial_noise():
     schedule = linear_schedule()
     sampler = DDIMSampler(schedule, steps=20, eta=0.0)

@@ -184,6 +184,28 @@ def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
     for kind in SAMPLERS:
         sampler, _ = sampler_and_guidance(rebuilt, None, None, None, replace(resolved, sampler=kind, guidance=False))
         assert sampler.temperature == 0.7
+    # the translation's own temperature: the user's, else the model's, else the temperature
+    assert (resolved.translation_temperature, SampleSettings(temperature=0.4).for_model(rebuilt).translation_temperature) == (0.7, 0.4)
+    split = build_pose_diffusion({**table, "sampling": {"temperature": 0.5, "translation_temperature": 1.0}},
+                                 BodyParams.identity(4), ["sit_upright"])
+    split = PoseDiffusion.from_description(split.describe())
+    settings = SampleSettings().for_model(split)
+    assert (settings.temperature, settings.translation_temperature) == (0.5, 1.0)
+    assert SampleSettings(translation_temperature=0.2).for_model(split).translation_temperature == 0.2
+    assert SampleSettings(temperature=0.9).for_model(split).translation_temperature == 1.0
+    for kind in SAMPLERS:
+        sampler, _ = sampler_and_guidance(split, None, None, None, replace(settings, sampler=kind, guidance=False))
+        tokenizer = split.tokenizer
+        assert sampler.temperature.shape == (tokenizer.num_tokens, tokenizer.token_dim)
+        # 1 on the body translation's 3 entries (the token after the rotations' first 3), 0.5 on every other
+        assert sampler.temperature[tokenizer.num_rotations, :3].tolist() == [1.0, 1.0, 1.0]
+        assert (sampler.temperature == 1.0).sum() == 3 and (sampler.temperature == 0.5).sum() == sampler.temperature.numel() - 3
+    # two that agree are one number
+    assert split.sampling_temperature(0.6, 0.6) == 0.6 and split.sampling_temperature(0.6, None) == 0.6
+    with pytest.raises(ChairsGenError, match="temperature must be finite and > 0"):
+        build_pose_diffusion({**table, "sampling": {"translation_temperature": -1.0}}, BodyParams.identity(4), ["sit_upright"])
+    with pytest.raises(ChairsGenError, match="temperature must be finite and > 0"):
+        SampleSettings(translation_temperature=float("nan"))
     for bad, message in ((0.0, "must be finite and > 0"), (float("inf"), "must be finite and > 0"),
                          ("warm", "expected a number")):
         with pytest.raises(ChairsGenError, match=message):

@@ -429,12 +429,24 @@ def _clip(x0: Tensor, clip_x0: tuple[float, float] | None) -> Tensor:
     return x0 if clip_x0 is None else x0.clamp(clip_x0[0], clip_x0[1])
 
 
-def check_temperature(temperature: float) -> float:
-    """`temperature` as a float, or a DiffusionError unless it is a finite number > 0."""
+def check_temperature(temperature: float | Tensor) -> float | Tensor:
+    """`temperature` as a float (or a float32 tensor of them, one per entry of a sample), or a
+    DiffusionError unless it is (every entry is) a finite number > 0."""
+    if isinstance(temperature, Tensor):
+        values = temperature.detach().float()
+        if values.numel() == 0 or not bool((values.isfinite() & (values > 0)).all()):
+            raise DiffusionError(f"the sampling temperatures must be finite and > 0, got {temperature}")
+        return values
     if isinstance(temperature, bool) or not isinstance(temperature, (int, float)) or not (
             math.isfinite(temperature) and temperature > 0):
         raise DiffusionError(f"the sampling temperature must be finite and > 0, got {temperature}")
     return float(temperature)
+
+
+def _describe_temperature(temperature: float | Tensor) -> str:
+    if isinstance(temperature, Tensor):
+        return f"per entry {tuple(temperature.shape)} in [{temperature.min().item():g}, {temperature.max().item():g}]"
+    return f"{temperature:g}"
 
 
 def _check_clip_range(clip_x0: tuple[float, float] | None) -> tuple[float, float] | None:
@@ -454,13 +466,15 @@ class Sampler(ABC):
 
     `temperature` scales every noise the sampler draws (`_noise`): the starting x_T and each step's
     added noise (for deterministic DDIM only x_T; a starting `noise` given to `sample` is used as
-    given), as in reduced-temperature sampling of flows (Kingma & Dhariwal 2018, Glow). Below 1 it trades spread for typicality: a model whose distribution is
-    wider than the data's (the shipped pose model's placements are) lands nearer the data, and
-    its samples cover it better (docs/results.md, 2026-12-17 20:39). 1 is the model's own
-    distribution."""
+    given), as in reduced-temperature sampling of flows (Kingma & Dhariwal 2018, Glow). Below 1 it
+    trades spread for typicality: a model whose distribution is wider than the data's lands nearer
+    the data, and its samples cover it better (docs/results.md, 2026-12-17). 1 is the model's own
+    distribution. A tensor of temperatures, broadcast against one sample's shape (e.g. (T, D), one
+    per token entry), cools some entries and not others: the pose model keeps the body's
+    translation at its own spread and cools the rotations and shape (`PoseDiffusion.sampling_temperature`)."""
 
     schedule: NoiseSchedule
-    temperature: float = 1.0
+    temperature: float | Tensor = 1.0
 
     @property
     @abstractmethod
@@ -477,8 +491,11 @@ class Sampler(ABC):
         """x after the step of `entry`."""
 
     def _noise(self, shape: Sequence[int], generator: torch.Generator | None, device: torch.device) -> Tensor:
-        """Standard normal noise at the sampler's temperature."""
-        return self.temperature * _randn(shape, generator, device)
+        """Standard normal noise at the sampler's temperature (per entry where it is a tensor)."""
+        temperature = self.temperature
+        if isinstance(temperature, Tensor):
+            temperature = temperature.to(device)
+        return temperature * _randn(shape, generator, device)
 
     def _predict(self, eps_model: EpsModel, x: Tensor, t: Tensor, condition: Any) -> Tensor:
         eps = eps_model(x, t, condition)
@@ -519,14 +536,14 @@ class DDPMSampler(Sampler):
     t = 0, where x0_hat comes from the predicted noise and is clipped to `clip_x0` if given."""
 
     def __init__(self, schedule: NoiseSchedule, clip_x0: tuple[float, float] | None = None,
-                 temperature: float = 1.0):
+                 temperature: float | Tensor = 1.0):
         self.schedule = schedule
         self.clip_x0 = _check_clip_range(clip_x0)
         self.temperature = check_temperature(temperature)
 
     def __repr__(self) -> str:
         return (f"DDPMSampler(steps={self.schedule.num_steps}, clip_x0={self.clip_x0}, "
-                f"temperature={self.temperature})")
+                f"temperature={_describe_temperature(self.temperature)})")
 
     @property
     def timesteps(self) -> Tensor:
@@ -573,7 +590,7 @@ class DDIMSampler(Sampler):
     """
 
     def __init__(self, schedule: NoiseSchedule, steps: int = 20, eta: float = 0.0,
-                 clip_x0: tuple[float, float] | None = None, temperature: float = 1.0):
+                 clip_x0: tuple[float, float] | None = None, temperature: float | Tensor = 1.0):
         if not 1 <= steps <= schedule.num_steps:
             raise DiffusionError(f"DDIM steps must lie in [1, {schedule.num_steps}] (the schedule's steps), got {steps}")
         if not (math.isfinite(eta) and eta >= 0):
@@ -586,7 +603,7 @@ class DDIMSampler(Sampler):
 
     def __repr__(self) -> str:
         return (f"DDIMSampler(steps={self.steps}/{self.schedule.num_steps}, eta={self.eta}, clip_x0={self.clip_x0}, "
-                f"temperature={self.temperature})")
+                f"temperature={_describe_temperature(self.temperature)})")
 
     def _steps_ascending(self) -> list[int]:
         # round(i (T-1) / (steps-1)), i = 0..steps-1, in integer arithmetic (round half up): the

@@ -45,6 +45,10 @@ class SamplingDefaults:
     guidance_min_alpha_cumprod: float = 0.0  # physics guidance only where alphas_cumprod >= this
     # the samplers' noise scale (`diffusion.Sampler`); below 1 the samples keep nearer the data
     temperature: float = 1.0
+    # that of the body translation's 3 entries alone; None: `temperature`. The shipped model
+    # covers the data best, at the data's diversity, with the rotations and shape cooled and the
+    # translation not (docs/results.md, "Temperatures per token entry")
+    translation_temperature: float | None = None
 
 
 @dataclass
@@ -105,6 +109,8 @@ class PoseDiffusion(nn.Module):
             raise ChairsGenError(f"[model.sampling]: steps must lie in [1, {config.steps}] and "
                                  f"guidance_min_alpha_cumprod in [0, 1], got {self.sampling}")
         check_temperature(self.sampling.temperature)
+        if self.sampling.translation_temperature is not None:
+            check_temperature(self.sampling.translation_temperature)
         # the loss weight of each token entry: 0 for padding, translation_weight for transl, else 1
         loss_weights = tokenizer.valid.float() + (config.translation_weight - 1.0) * tokenizer.translation.float()
         self.register_buffer("loss_weights", loss_weights, persistent=False)
@@ -175,6 +181,16 @@ class PoseDiffusion(nn.Module):
     def eps_model(self):
         """The denoiser as the samplers' eps_model (a v-prediction one through `EpsilonFromV`)."""
         return self.denoiser if self.config.prediction == "epsilon" else EpsilonFromV(self.denoiser, self.schedule)
+
+    def sampling_temperature(self, temperature: float, translation_temperature: float | None = None) -> float | Tensor:
+        """The samplers' `temperature` for these two: one number where they agree (or the second is
+        None), else a (T, D) tensor over the token entries, `translation_temperature` on the body
+        translation's and `temperature` on every other."""
+        temperature = float(check_temperature(temperature))
+        if translation_temperature is None or float(translation_temperature) == temperature:
+            return temperature
+        translation_temperature = float(check_temperature(translation_temperature))
+        return torch.where(self.tokenizer.translation, translation_temperature, temperature).float()
 
     @torch.no_grad()
     def sample(self, batch: dict, sampler, *, cfg_scale: float = 1.0, guidance=None, generator=None,
