@@ -354,6 +354,9 @@ def test_a_temperature_per_entry_gives_each_entry_the_spread_of_its_own_temperat
     correlation = torch.corrcoef(entries.T) - torch.eye(6)
     assert correlation.abs().max() < 0.05  # 12k draws: each |r| has a standard error of ~0.009
     assert "per entry (2, 3) in [0.3, 1]" in repr(sampler)
+    for wrong in (torch.ones(3, 2), torch.ones(12001, 2, 3)):  # neither broadcasts against (B, 2, 3) as it is
+        with pytest.raises(DiffusionError, match="do not broadcast"):
+            DDPMSampler(schedule, temperature=wrong).sample(gaussian_oracle(schedule), (12000, 2, 3), None)
     for bad in (torch.tensor([1.0, 0.0]), torch.tensor([[float("nan")]]), torch.tensor([])):
         with pytest.raises(DiffusionError, match="temperatures must be finite and > 0"):
             DDIMSampler(schedule, temperature=bad)

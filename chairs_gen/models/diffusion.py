@@ -449,6 +449,13 @@ def _describe_temperature(temperature: float | Tensor) -> str:
     return f"{temperature:g}"
 
 
+def _broadcasts_to(part: Sequence[int], shape: Sequence[int]) -> bool:
+    try:
+        return torch.broadcast_shapes(tuple(part), tuple(shape)) == tuple(shape)
+    except RuntimeError:
+        return False
+
+
 def _check_clip_range(clip_x0: tuple[float, float] | None) -> tuple[float, float] | None:
     if clip_x0 is None:
         return None
@@ -515,6 +522,9 @@ class Sampler(ABC):
         takes its own gradients."""
         shape = tuple(int(n) for n in shape)
         device = self.schedule.device
+        if isinstance(self.temperature, Tensor) and not _broadcasts_to(self.temperature.shape, shape):
+            raise DiffusionError(f"temperatures of shape {tuple(self.temperature.shape)} do not broadcast "
+                                 f"against samples of shape {shape}")
         if noise is None:
             x = self._noise(shape, generator, device)
         else:
