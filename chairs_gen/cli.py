@@ -490,7 +490,7 @@ def _temperature_arguments(parser: argparse.ArgumentParser) -> None:
                              "it names none)")
     parser.add_argument("--translation-temperature", type=_temperature,
                         help="scale of the sampler's noise on the body's translation alone (default: the model's; "
-                             "where it names none, --temperature)")
+                             "where it names none, the temperature: --temperature, else the model's)")
 
 
 TEMPERATURE_OPTIONS = ("temperature", "translation_temperature")

@@ -35,7 +35,8 @@ def test_sample_filters_ranks_and_saves(trained, tmp_path):
     out = tmp_path / "s.npz"
     result = run_cli("sample", "--object", f"{data}:office_chair_0_002", "--state", "seat_lift=0.05",
                      "--checkpoint", str(checkpoint), "--n", "4", "--oversample", "4", "--max-penetration", "0.05",
-                     "--max-contact", "0.05", "--out", str(out), "--seed", "3", "--quiet")
+                     "--max-contact", "0.05", "--out", str(out), "--seed", "3", "--temperature", "0.8",
+                     "--translation-temperature", "1", "--quiet")
     assert result.returncode == 0, result.stderr
     params, scores, metadata = load_samples(out)
     report = metadata["report"]
@@ -49,6 +50,7 @@ def test_sample_filters_ranks_and_saves(trained, tmp_path):
     assert np.all(np.diff(key) >= 0)
     assert metadata["state"]["seat_lift"] == pytest.approx(0.05)
     assert metadata["settings"]["sampler"] == "ddim" and metadata["settings"]["seed"] == 3
+    assert (metadata["settings"]["temperature"], metadata["settings"]["translation_temperature"]) == (0.8, 1.0)
     # --max-penetration is the threshold both ways (object in body, body in object)
     assert metadata["settings"]["max_body_penetration"] == pytest.approx(0.05)
 
@@ -316,6 +318,8 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     assert report["sampling"] == {"steps": 20, "guidance_min_alpha_cumprod": 0.0, "temperature": 1.0,
                                   "translation_temperature": None}
     assert report["sampling_options"] == {}  # no --temperature: the model's own
+    assert report["sampled_at"] == {"steps": 20, "guidance_min_alpha_cumprod": 0.0, "temperature": 1.0,
+                                    "translation_temperature": 1.0}
     assert report["interaction_head"] is True  # the smoke recipe has one: open labels are drawn from it
     compare_dir = tmp_path / "report"
     prior = ROOT / "chairs_gen" / "assets" / "models" / "prior"
@@ -330,6 +334,8 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     assert f"interaction prior (its score for every run; the filter ranks by it): `{prior}`" in text
     assert "ranked with the prior's score; selection diverse, oversample 3.0" in text
     assert "sampling, every run: temperature 0.8, translation_temperature 1.0" in text
+    assert (f"- **a**: `{checkpoint}`, sampled at steps 20, guidance_min_alpha_cumprod 0.0, temperature 0.8, "
+            "translation_temperature 1.0") in text
     # the train split holds an office chair and a stool (articulated) and a dining chair (rigid):
     # their own table is the sample-weighted mean of the articulated objects' rows
     runs = __import__("json").loads((compare_dir / "results.json").read_text())

@@ -163,6 +163,8 @@ def test_every_shipped_recipe_loads_and_builds(path):
 
 
 def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
+    import torch
+
     from chairs_gen.body.params import BodyParams
     from chairs_gen.models.pose_diffusion import PoseDiffusion, build_pose_diffusion
     from chairs_gen.sampling import SAMPLERS, SampleSettings, sampler_and_guidance
@@ -204,8 +206,14 @@ def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
     assert split.sampling_temperature(0.6, 0.6) == 0.6 and split.sampling_temperature(0.6, None) == 0.6
     with pytest.raises(ChairsGenError, match="temperature must be finite and > 0"):
         build_pose_diffusion({**table, "sampling": {"translation_temperature": -1.0}}, BodyParams.identity(4), ["sit_upright"])
+    with pytest.raises(ChairsGenError, match=r"\[model.sampling\].translation_temperature: expected a number"):
+        build_pose_diffusion({**table, "sampling": {"translation_temperature": "warm"}}, BodyParams.identity(4), ["sit_upright"])
+    as_int = build_pose_diffusion({**table, "sampling": {"translation_temperature": 1}}, BodyParams.identity(4), ["sit_upright"])
+    assert type(as_int.sampling.translation_temperature) is float
     with pytest.raises(ChairsGenError, match="temperature must be finite and > 0"):
         SampleSettings(translation_temperature=float("nan"))
+    with pytest.raises(ChairsGenError, match="temperature must be finite and > 0"):  # settings take numbers only
+        SampleSettings(temperature=torch.tensor(0.5))
     for bad, message in ((0.0, "must be finite and > 0"), (float("inf"), "must be finite and > 0"),
                          ("warm", "expected a number")):
         with pytest.raises(ChairsGenError, match=message):
@@ -304,6 +312,10 @@ def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
     cli = run_cli("evaluate", "--checkpoint", str(tmp_path / "prior" / "checkpoint"), "--data", str(tiny),
                   "--prior", str(tmp_path / "prior" / "checkpoint"))
     assert cli.returncode == 2 and "itself a prior" in cli.stderr and "Traceback" not in cli.stderr
+    for option in ("--temperature", "--translation-temperature"):  # a prior is not sampled
+        cli = run_cli("evaluate", "--checkpoint", str(tmp_path / "prior" / "checkpoint"), "--data", str(tiny),
+                      option, "0.5")
+        assert cli.returncode == 2 and "a prior is not sampled" in cli.stderr and "Traceback" not in cli.stderr
     run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "d", progress=False,
                  overrides={"train.steps": 2, "train.validate": False})
     with pytest.raises(ChairsGenError, match="not an interaction prior"):

@@ -75,6 +75,8 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     chosen = sorted(truth) if objects is None else [o for o in objects if o in truth]
     result = {"checkpoint": str(checkpoint), "data": str(data), "split": split, "n": n, "seed": seed, "body": body_spec,
               "sampling": dataclasses.asdict(model.sampling),  # the model's own steps and guidance onset
+              # what every variant was sampled at: the options given, the model's defaults for the rest
+              "sampled_at": _sampled_at(SampleSettings(**sampling_options).for_model(model)),
               # the interaction is left open: drawn per sample from the model's head, or dropped without one
               "interaction_head": model.interaction_head is not None,
               "filter_options": filter_options, "sampling_options": sampling_options,
@@ -179,6 +181,14 @@ def _plots(runs: dict[str, dict], variant: str, out: Path) -> list[str]:
     return written
 
 
+SAMPLED_AT = ("steps", "guidance_min_alpha_cumprod", "temperature", "translation_temperature")
+
+
+def _sampled_at(settings) -> dict:
+    """The resolved settings (`SampleSettings.for_model`) that the model's defaults can set."""
+    return {name: getattr(settings, name) for name in SAMPLED_AT}
+
+
 def _format_options(options: dict) -> str:
     return ", ".join(f"{k} {v}" for k, v in options.items())
 
@@ -201,7 +211,8 @@ def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLik
     with atomic_directory(out) as tmp:
         lines = [f"# Comparison on {data} ({split} split, {n} samples per object, seed {seed})", ""]
         for name, checkpoint in runs.items():
-            lines.append(f"- **{name}**: `{checkpoint}`")
+            # each run's own defaults fill what sampling_options leave open, so say what each ran at
+            lines.append(f"- **{name}**: `{checkpoint}`, sampled at {_format_options(results[name]['sampled_at'])}")
         if prior is not None:
             lines.append(f"- interaction prior (its score for every run; the filter ranks by it): `{prior}`")
         if sampling_options:

@@ -49,7 +49,7 @@ __all__ = [
     "NoiseSchedule", "linear_schedule", "cosine_schedule",
     "EpsModel", "Guidance", "ClassifierFreeGuidance", "PhysicsGuidance", "LowNoiseGuidance",
     "SampleResult", "Sampler", "DDPMSampler", "DDIMSampler",
-    "diffusion_loss", "PREDICTIONS", "EpsilonFromV", "DiffusionError", "check_temperature",
+    "diffusion_loss", "PREDICTIONS", "EpsilonFromV", "DiffusionError", "check_temperature", "check_temperatures",
 ]
 
 PREDICTIONS = ("epsilon", "v")  # what a network predicts: the noise, or v (see the module docstring)
@@ -429,18 +429,23 @@ def _clip(x0: Tensor, clip_x0: tuple[float, float] | None) -> Tensor:
     return x0 if clip_x0 is None else x0.clamp(clip_x0[0], clip_x0[1])
 
 
-def check_temperature(temperature: float | Tensor) -> float | Tensor:
-    """`temperature` as a float (or a float32 tensor of them, one per entry of a sample), or a
-    DiffusionError unless it is (every entry is) a finite number > 0."""
-    if isinstance(temperature, Tensor):
-        values = temperature.detach().float()
-        if values.numel() == 0 or not bool((values.isfinite() & (values > 0)).all()):
-            raise DiffusionError(f"the sampling temperatures must be finite and > 0, got {temperature}")
-        return values
+def check_temperature(temperature: float) -> float:
+    """`temperature` as a float, or a DiffusionError unless it is a finite number > 0."""
     if isinstance(temperature, bool) or not isinstance(temperature, (int, float)) or not (
             math.isfinite(temperature) and temperature > 0):
         raise DiffusionError(f"the sampling temperature must be finite and > 0, got {temperature}")
     return float(temperature)
+
+
+def check_temperatures(temperature: float | Tensor) -> float | Tensor:
+    """A sampler's temperature: a number (`check_temperature`) or a float32 tensor of them, one
+    per entry of a sample, each finite and > 0."""
+    if not isinstance(temperature, Tensor):
+        return check_temperature(temperature)
+    values = temperature.detach().float()
+    if values.numel() == 0 or not bool((values.isfinite() & (values > 0)).all()):
+        raise DiffusionError(f"the sampling temperatures must be finite and > 0, got {temperature}")
+    return values
 
 
 def _describe_temperature(temperature: float | Tensor) -> str:
@@ -475,7 +480,7 @@ class Sampler(ABC):
     added noise (for deterministic DDIM only x_T; a starting `noise` given to `sample` is used as
     given), as in reduced-temperature sampling of flows (Kingma & Dhariwal 2018, Glow). Below 1 it
     trades spread for typicality: a model whose distribution is wider than the data's lands nearer
-    the data, and its samples cover it better (docs/results.md, 2026-12-17). 1 is the model's own
+    the data, and its samples cover it better (docs/results.md, 2026-12-17 20:39). 1 is the model's own
     distribution. A tensor of temperatures, broadcast against one sample's shape (e.g. (T, D), one
     per token entry), cools some entries and not others: the pose model keeps the body's
     translation at its own spread and cools the rotations and shape (`PoseDiffusion.sampling_temperature`)."""
@@ -549,7 +554,7 @@ class DDPMSampler(Sampler):
                  temperature: float | Tensor = 1.0):
         self.schedule = schedule
         self.clip_x0 = _check_clip_range(clip_x0)
-        self.temperature = check_temperature(temperature)
+        self.temperature = check_temperatures(temperature)
 
     def __repr__(self) -> str:
         return (f"DDPMSampler(steps={self.schedule.num_steps}, clip_x0={self.clip_x0}, "
@@ -609,7 +614,7 @@ class DDIMSampler(Sampler):
         self.steps = int(steps)
         self.eta = float(eta)
         self.clip_x0 = _check_clip_range(clip_x0)
-        self.temperature = check_temperature(temperature)
+        self.temperature = check_temperatures(temperature)
 
     def __repr__(self) -> str:
         return (f"DDIMSampler(steps={self.steps}/{self.schedule.num_steps}, eta={self.eta}, clip_x0={self.clip_x0}, "

@@ -47,7 +47,7 @@ class SamplingDefaults:
     temperature: float = 1.0
     # that of the body translation's 3 entries alone; None: `temperature`. The shipped model
     # covers the data best, at the data's diversity, with the rotations and shape cooled and the
-    # translation not (docs/results.md, "Temperatures per token entry")
+    # translation not (docs/results.md, "Session of 2026-12-17/18 (23:33-02:33)")
     translation_temperature: float | None = None
 
 
@@ -110,7 +110,14 @@ class PoseDiffusion(nn.Module):
                                  f"guidance_min_alpha_cumprod in [0, 1], got {self.sampling}")
         check_temperature(self.sampling.temperature)
         if self.sampling.translation_temperature is not None:
+            # config_from_dict checks only fields with a numeric default
+            if isinstance(self.sampling.translation_temperature, bool) or not isinstance(
+                    self.sampling.translation_temperature, (int, float)):
+                raise ChairsGenError("[model.sampling].translation_temperature: expected a number, got "
+                                     f"{self.sampling.translation_temperature!r}")
             check_temperature(self.sampling.translation_temperature)
+            self.sampling = dataclasses.replace(self.sampling,
+                                                translation_temperature=float(self.sampling.translation_temperature))
         # the loss weight of each token entry: 0 for padding, translation_weight for transl, else 1
         loss_weights = tokenizer.valid.float() + (config.translation_weight - 1.0) * tokenizer.translation.float()
         self.register_buffer("loss_weights", loss_weights, persistent=False)
@@ -183,13 +190,13 @@ class PoseDiffusion(nn.Module):
         return self.denoiser if self.config.prediction == "epsilon" else EpsilonFromV(self.denoiser, self.schedule)
 
     def sampling_temperature(self, temperature: float, translation_temperature: float | None = None) -> float | Tensor:
-        """The samplers' `temperature` for these two: one number where they agree (or the second is
-        None), else a (T, D) tensor over the token entries, `translation_temperature` on the body
-        translation's and `temperature` on every other."""
-        temperature = float(check_temperature(temperature))
-        if translation_temperature is None or float(translation_temperature) == temperature:
+        """The samplers' `temperature` for these two (as `SampleSettings.for_model` resolves them):
+        one number where they agree (or the second is None), else a (T, D) tensor over the token
+        entries, `translation_temperature` on the body translation's and `temperature` on every other."""
+        temperature = check_temperature(temperature)
+        if translation_temperature is None or check_temperature(translation_temperature) == temperature:
             return temperature
-        translation_temperature = float(check_temperature(translation_temperature))
+        translation_temperature = check_temperature(translation_temperature)
         return torch.where(self.tokenizer.translation, translation_temperature, temperature).float()
 
     @torch.no_grad()
