@@ -163,8 +163,6 @@ def test_every_shipped_recipe_loads_and_builds(path):
 
 
 def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
-    import torch
-
     from chairs_gen.body.params import BodyParams
     from chairs_gen.models.pose_diffusion import PoseDiffusion, build_pose_diffusion
     from chairs_gen.sampling import SAMPLERS, SampleSettings, sampler_and_guidance
@@ -323,3 +321,27 @@ def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
     cli = run_cli("evaluate", "--checkpoint", str(tmp_path / "d" / "checkpoint"), "--data", str(tiny),
                   "--plausible-negatives")
     assert cli.returncode == 2 and "measures an interaction prior" in cli.stderr and "Traceback" not in cli.stderr
+
+
+def test_config_tables_check_numbers_and_flags_whose_default_is_none():
+    """A `float | None` or `bool | None` field is checked by its declared type, as one with a
+    number or flag default is; None stays None, and fields of other types are left alone."""
+    from dataclasses import dataclass
+
+    from chairs_gen.configs import config_from_dict
+
+    @dataclass
+    class Table:
+        scale: float | None = None
+        flag: bool | None = None
+        name: str | None = None
+
+    assert config_from_dict(Table, {"scale": 2, "flag": True, "name": "x"}, "[t]") == Table(2.0, True, "x")
+    assert type(config_from_dict(Table, {"scale": 2}, "[t]").scale) is float
+    assert config_from_dict(Table, {"scale": None, "flag": None}, "[t]") == Table()
+    with pytest.raises(ChairsGenError, match=r"\[t\].scale: expected a number, got 'big'"):
+        config_from_dict(Table, {"scale": "big"}, "[t]")
+    with pytest.raises(ChairsGenError, match=r"\[t\].scale: expected a number, got True"):
+        config_from_dict(Table, {"scale": True}, "[t]")
+    with pytest.raises(ChairsGenError, match=r"\[t\].flag: expected true/false, got 1"):
+        config_from_dict(Table, {"flag": 1}, "[t]")

@@ -108,16 +108,9 @@ class PoseDiffusion(nn.Module):
         if not 1 <= self.sampling.steps <= config.steps or not 0.0 <= self.sampling.guidance_min_alpha_cumprod <= 1.0:
             raise ChairsGenError(f"[model.sampling]: steps must lie in [1, {config.steps}] and "
                                  f"guidance_min_alpha_cumprod in [0, 1], got {self.sampling}")
-        check_temperature(self.sampling.temperature)
-        if self.sampling.translation_temperature is not None:
-            # config_from_dict checks only fields with a numeric default
-            if isinstance(self.sampling.translation_temperature, bool) or not isinstance(
-                    self.sampling.translation_temperature, (int, float)):
-                raise ChairsGenError("[model.sampling].translation_temperature: expected a number, got "
-                                     f"{self.sampling.translation_temperature!r}")
-            check_temperature(self.sampling.translation_temperature)
-            self.sampling = dataclasses.replace(self.sampling,
-                                                translation_temperature=float(self.sampling.translation_temperature))
+        for temperature in (self.sampling.temperature, self.sampling.translation_temperature):
+            if temperature is not None:
+                check_temperature(temperature)
         # the loss weight of each token entry: 0 for padding, translation_weight for transl, else 1
         loss_weights = tokenizer.valid.float() + (config.translation_weight - 1.0) * tokenizer.translation.float()
         self.register_buffer("loss_weights", loss_weights, persistent=False)
@@ -193,11 +186,10 @@ class PoseDiffusion(nn.Module):
         """The samplers' `temperature` for these two (as `SampleSettings.for_model` resolves them):
         one number where they agree (or the second is None), else a (T, D) tensor over the token
         entries, `translation_temperature` on the body translation's and `temperature` on every other."""
-        temperature = check_temperature(temperature)
-        if translation_temperature is None or check_temperature(translation_temperature) == temperature:
+        # the samplers check the values (`diffusion.check_temperatures`)
+        if translation_temperature is None or translation_temperature == temperature:
             return temperature
-        translation_temperature = check_temperature(translation_temperature)
-        return torch.where(self.tokenizer.translation, translation_temperature, temperature).float()
+        return torch.where(self.tokenizer.translation, float(translation_temperature), float(temperature))
 
     @torch.no_grad()
     def sample(self, batch: dict, sampler, *, cfg_scale: float = 1.0, guidance=None, generator=None,
