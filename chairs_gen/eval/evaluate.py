@@ -75,8 +75,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     chosen = sorted(truth) if objects is None else [o for o in objects if o in truth]
     result = {"checkpoint": str(checkpoint), "data": str(data), "split": split, "n": n, "seed": seed, "body": body_spec,
               "sampling": dataclasses.asdict(model.sampling),  # the model's own steps and guidance onset
-              # what every variant was sampled at: the options given, the model's defaults for the rest
-              "sampled_at": _sampled_at(SampleSettings(**sampling_options).for_model(model)),
+              "sampled_at": _sampled_at(model, sampling_options),
               # the interaction is left open: drawn per sample from the model's head, or dropped without one
               "interaction_head": model.interaction_head is not None,
               "filter_options": filter_options, "sampling_options": sampling_options,
@@ -181,12 +180,13 @@ def _plots(runs: dict[str, dict], variant: str, out: Path) -> list[str]:
     return written
 
 
-SAMPLED_AT = ("steps", "guidance_min_alpha_cumprod", "temperature", "translation_temperature")
+def _sampled_at(model, sampling_options: dict) -> dict:
+    """What the model's sampling defaults can set, as every variant resolves it: the options given,
+    the model's own for the rest (`SampleSettings.for_model`)."""
+    from chairs_gen.sampling import SampleSettings
 
-
-def _sampled_at(settings) -> dict:
-    """The resolved settings (`SampleSettings.for_model`) that the model's defaults can set."""
-    return {name: getattr(settings, name) for name in SAMPLED_AT}
+    settings = SampleSettings(**sampling_options).for_model(model)
+    return {field.name: getattr(settings, field.name) for field in dataclasses.fields(model.sampling)}
 
 
 def _format_options(options: dict) -> str:
