@@ -215,7 +215,7 @@ def cmd_sample(args) -> int:
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
                               guidance_min_alpha_cumprod=args.guidance_min_alpha_cumprod,
                               temperature=args.temperature, translation_temperature=args.translation_temperature,
-                              filter=args.filter, oversample=args.oversample,
+                              filter=args.filter, oversample=args.oversample, max_rounds=args.max_rounds,
                               max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
                               max_prior_score=args.max_prior_score, selection=args.selection, refine=args.refine,
@@ -227,7 +227,8 @@ def cmd_sample(args) -> int:
                         "body": body.name, "settings": settings_metadata(settings)}
     report = samples.report
     dropped = ", ".join(f"{k} {v}" for k, v in report["dropped"].items()) or "none"
-    print(f"drew {report['drawn']}, dropped {report['drawn'] - report['passed']} ({dropped}), kept {report['kept']}")
+    rounds = f" in {report['rounds']} rounds" if report["rounds"] > 1 else ""
+    print(f"drew {report['drawn']}{rounds}, dropped {report['drawn'] - report['passed']} ({dropped}), kept {report['kept']}")
     if args.interaction is None and set(report["interactions"]) != {"none"}:
         kinds = collections.Counter(report["interactions"])
         print("kept interactions: " + ", ".join(f"{name} {count}" for name, count in kinds.most_common()))
@@ -235,8 +236,8 @@ def cmd_sample(args) -> int:
         print(f"warning: no candidate passed the filter; kept the best {report['kept']} anyway (they are over "
               f"the thresholds: see their scores)", file=sys.stderr)
     elif report["kept"] < settings.n:
-        print(f"warning: only {report['kept']} of {settings.n} passed the filter; raise --oversample or the "
-              f"thresholds", file=sys.stderr)
+        print(f"warning: only {report['kept']} of {settings.n} passed the filter; raise --oversample, "
+              f"--max-rounds or the thresholds", file=sys.stderr)
     samples.save(args.out)
     print(f"wrote {args.out}")
     if args.rrd:
@@ -467,7 +468,10 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
     from chairs_gen.sampling import SELECTIONS
 
     parser.add_argument("--oversample", type=float, default=defaults.oversample,
-                        help="candidates drawn per kept sample (filter)")
+                        help="candidates drawn per kept sample, each round (filter)")
+    parser.add_argument("--max-rounds", type=int, default=defaults.max_rounds,
+                        help="while fewer than --n have passed the filter, draw another round of candidates, up to "
+                             "this many rounds in all (1: a single round)")
     parser.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
                         help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
                              "together stand closest (mean joint distance) to every candidate drawn (k-medoids)")
@@ -503,7 +507,7 @@ def _sampling_options(args) -> dict:
 
 def _filter_options(args) -> dict:
     """What `_filter_selection_arguments` parsed, as `evaluate`'s `filter_options`."""
-    return {"selection": args.selection, "oversample": args.oversample}
+    return {"selection": args.selection, "oversample": args.oversample, "max_rounds": args.max_rounds}
 
 
 def build_parser() -> argparse.ArgumentParser:

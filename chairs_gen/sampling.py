@@ -1,7 +1,7 @@
 """Sampling interactions for one object at one articulation state: draw candidates from the
 diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
 penetration depth, body-side penetration, contact value, interaction prior score), drop those
-over the thresholds, rank the rest and keep `n` of them (the best ones, or a diverse set: the n
+over the thresholds (drawing more rounds while fewer than `n` pass), rank the rest and keep `n` of them (the best ones, or a diverse set: the n
 that together stand closest to all that was drawn); optionally refine the kept ones by
 penetration removal. `load_sampling_models` finds the models (given or shipped) and the body they need.
 Used by `chairs-gen sample`, `chairs-gen demo` and evaluation.
@@ -54,7 +54,10 @@ class SampleSettings:
     # guide only at steps with alphas_cumprod >= this (0: every step); None: the model's
     guidance_min_alpha_cumprod: float | None = None
     filter: bool = True
-    oversample: float = 3.0  # with the filter: candidates drawn per kept sample
+    oversample: float = 3.0  # with the filter: candidates drawn per kept sample, each round
+    # with the filter: while fewer than n have passed, draw another round of as many candidates
+    # (another seed), up to this many rounds in all; 1: one round, whatever passes
+    max_rounds: int = 4
     max_penetration: float = 0.02  # m, CHAIRS penetration depth (object inside the body)
     max_body_penetration: float = 0.02  # m, body inside the object
     max_contact: float = 0.02  # m, contact value (shortest body-object distance)
@@ -71,8 +74,8 @@ class SampleSettings:
             raise ChairsGenError(f"unknown sampler {self.sampler!r}; choose one of {', '.join(SAMPLERS)}")
         if self.selection not in SELECTIONS:
             raise ChairsGenError(f"unknown selection {self.selection!r}; choose one of {', '.join(SELECTIONS)}")
-        if self.n <= 0 or (self.steps is not None and self.steps <= 0) or self.oversample < 1:
-            raise ChairsGenError("--n and --steps must be positive and the oversampling at least 1")
+        if self.n <= 0 or (self.steps is not None and self.steps <= 0) or self.oversample < 1 or self.max_rounds < 1:
+            raise ChairsGenError("--n and --steps must be positive, the oversampling and --max-rounds at least 1")
         from chairs_gen.models.diffusion import check_temperature
 
         for temperature in (self.temperature, self.translation_temperature):
@@ -223,6 +226,42 @@ def sampler_and_guidance(model, body: BodyModel, obj: ArticulatedObject, state: 
     return sampler, guidance
 
 
+@dataclass
+class Candidates:
+    """What one or more rounds drew: bodies, their interaction labels, joints and scores."""
+    params: BodyParams
+    interaction_index: torch.Tensor  # (K,)
+    joints: torch.Tensor  # (K, 55, 3)
+    scores: dict[str, np.ndarray]
+    trajectory: list[torch.Tensor] | None = None
+
+    @staticmethod
+    def cat(rounds: list["Candidates"]) -> "Candidates":
+        trajectory = (None if rounds[0].trajectory is None
+                      else [torch.cat(steps) for steps in zip(*(r.trajectory for r in rounds))])
+        return Candidates(BodyParams.cat([r.params for r in rounds]),
+                          torch.cat([r.interaction_index for r in rounds]), torch.cat([r.joints for r in rounds]),
+                          {k: np.concatenate([r.scores[k] for r in rounds]) for k in rounds[0].scores}, trajectory)
+
+
+def round_seed(seed: int, index: int) -> int:
+    """The seed of a filter's round `index` (0: `seed` itself, so that one round is what it always was)."""
+    return seed if index == 0 else int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def draw_candidates(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, batch: dict, sampler,
+                    guidance, settings: SampleSettings, seed: int, prior=None) -> Candidates:
+    """One round: `batch`'s candidates drawn (labels left open drawn first) and scored, all from `seed`."""
+    if settings.interaction is None:  # left open: each candidate's label from p(interaction | object)
+        batch = {**batch, "interaction_index": model.draw_interactions(batch, torch.Generator().manual_seed(seed))}
+    params, result = model.sample(batch, sampler, cfg_scale=settings.cfg_scale, guidance=guidance,
+                                  generator=torch.Generator().manual_seed(seed), record_trajectory=settings.trajectory)
+    with torch.no_grad():
+        bodies = body(params)  # once, for the scores and the diverse selection's joints
+    scores = score_samples(body, params, obj, state, prior, body_output=bodies)
+    return Candidates(params, batch["interaction_index"], bodies.joints, scores, result.trajectory)
+
+
 def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, settings: SampleSettings,
                         *, num_points: int, prior=None, progress=None) -> Samples:
     """Draw, score, filter, rank and (optionally) refine; see the module docstring."""
@@ -230,21 +269,23 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
 
     settings = settings.for_model(model)
     state = obj.as_states(state)[0]
-    drawn = math.ceil(settings.n * settings.oversample) if settings.filter else settings.n
-    batch = condition_batch(obj, state, num_points, drawn, model.interaction_index(settings.interaction))
-    if settings.interaction is None:  # left open: each candidate's label from p(interaction | object)
-        batch["interaction_index"] = model.draw_interactions(batch, torch.Generator().manual_seed(settings.seed))
+    per_round = math.ceil(settings.n * settings.oversample) if settings.filter else settings.n
+    batch = condition_batch(obj, state, num_points, per_round, model.interaction_index(settings.interaction))
     sampler, guidance = sampler_and_guidance(model, body, obj, state, settings)
-    generator = torch.Generator().manual_seed(settings.seed)
-    if progress:
-        progress(f"drawing {drawn} candidates ({settings.sampler}{'-' + str(settings.steps) if settings.sampler == 'ddim' else ''})")
-    params, result = model.sample(batch, sampler, cfg_scale=settings.cfg_scale, guidance=guidance, generator=generator,
-                                  record_trajectory=settings.trajectory)
-    if progress:
-        progress("scoring")
-    with torch.no_grad():
-        bodies = body(params)  # once, for the scores and the diverse selection's joints
-    scores = score_samples(body, params, obj, state, prior, body_output=bodies)
+    rounds: list[Candidates] = []
+    passed = 0
+    while not rounds or (settings.filter and passed < settings.n and len(rounds) < settings.max_rounds):
+        if progress:
+            again = f", round {len(rounds) + 1}: {passed} of {settings.n} passed so far" if rounds else ""
+            steps = f"-{settings.steps}" if settings.sampler == "ddim" else ""
+            progress(f"drawing {per_round} candidates ({settings.sampler}{steps}{again})")
+        rounds.append(draw_candidates(model, body, obj, state, batch, sampler, guidance, settings,
+                                      round_seed(settings.seed, len(rounds)), prior))
+        if settings.filter:
+            passed += int((~np.any(list(drop_reasons(rounds[-1].scores, settings).values()), axis=0)).sum())
+    drawn_all = Candidates.cat(rounds) if len(rounds) > 1 else rounds[0]
+    params, scores = drawn_all.params, drawn_all.scores
+    drawn = params.batch_size
     reasons = drop_reasons(scores, settings) if settings.filter else {}
     dropped = np.zeros(drawn, dtype=bool)
     for mask in reasons.values():
@@ -255,14 +296,14 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
         # stand for everything drawn, dropped candidates included, with only those that passed: the
         # kept poses then follow the model's distribution rather than the part of it the filter
         # favours (measured better in coverage, precision and prior score than covering the passed)
-        order = covering_selection(bodies.joints[:, :BODY_JOINTS], settings.n, choices=order)
+        order = covering_selection(drawn_all.joints[:, :BODY_JOINTS], settings.n, choices=order)
     order = order[: settings.n]
     fallback = not order  # nothing passed: keep the best anyway, and say so
     if fallback:
         order = list(ranked[: settings.n])
-    report = {"drawn": drawn, "passed": int((~dropped).sum()), "kept": len(order), "fallback": fallback,
-              "dropped": {name: int(mask.sum()) for name, mask in reasons.items()},
-              "interactions": [model.interactions[int(batch["interaction_index"][i])] for i in order]}
+    report = {"drawn": drawn, "rounds": len(rounds), "passed": int((~dropped).sum()), "kept": len(order),
+              "fallback": fallback, "dropped": {name: int(mask.sum()) for name, mask in reasons.items()},
+              "interactions": [model.interactions[int(drawn_all.interaction_index[i])] for i in order]}
     keep = torch.as_tensor(order, dtype=torch.long)
     params = params.map(lambda t: t[keep])
     scores = {k: v[order] for k, v in scores.items()}
@@ -271,7 +312,7 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
             progress("refining (penetration removal)")
         params = remove_penetration(params, body, obj, state)
         scores = score_samples(body, params, obj, state, prior)
-    trajectory = [step[keep] for step in result.trajectory] if result.trajectory is not None else None
+    trajectory = [step[keep] for step in drawn_all.trajectory] if drawn_all.trajectory is not None else None
     return Samples(params, scores, report, trajectory=trajectory)
 
 

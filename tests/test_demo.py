@@ -32,7 +32,8 @@ def test_demo_writes_a_recording_and_a_summary(tmp_path):
     for row in rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         drawn, kept = int(cells[2]), int(cells[3])
-        assert drawn == 4 and 1 <= kept <= 2
+        # 4 a round (2 x oversample 2), another while fewer than 2 have passed, up to 4 rounds
+        assert drawn in (4, 8, 12, 16) and 1 <= kept <= 2 and (kept == 2 or drawn == 16)
     assert rrd.stat().st_size > 100_000 and f"rerun {rrd}" in result.stdout
     # the blueprint's text view can show one document only: exactly one under /score_table
     rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")

@@ -40,8 +40,12 @@ def test_sample_filters_ranks_and_saves(trained, tmp_path):
     assert result.returncode == 0, result.stderr
     params, scores, metadata = load_samples(out)
     report = metadata["report"]
-    assert report["drawn"] == 16 and report["kept"] == params.batch_size <= 4
-    assert f"drew 16, dropped {16 - report['passed']}" in result.stdout
+    # 16 a round, another while fewer than 4 have passed, up to the 4 rounds of the default
+    rounds = report["rounds"]
+    assert report["drawn"] == 16 * rounds and report["kept"] == params.batch_size <= 4 and 1 <= rounds <= 4
+    assert (report["passed"] >= 4) or rounds == 4
+    drew = f"drew {16 * rounds} in {rounds} rounds" if rounds > 1 else "drew 16"
+    assert f"{drew}, dropped {16 * rounds - report['passed']}" in result.stdout
     # everything kept is within the thresholds (unless nothing passed) and sorted best first
     if not report["fallback"]:
         assert (scores["penetration_depth"] <= 0.05).all() and (scores["body_penetration_max"] <= 0.05).all()
@@ -115,9 +119,12 @@ def test_impossible_thresholds_keep_the_best_and_say_so(trained, tmp_path):
     assert "no candidate passed the filter; kept the best 2" in result.stderr
     params, scores, metadata = load_samples(out)
     assert params.batch_size == 2 and metadata["report"]["fallback"]
+    assert metadata["report"]["rounds"] == 4  # nothing ever passed: every round the default allows was drawn
     assert np.all(np.diff(ranking_key(scores)) >= 0)
     bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "0")
     assert bad.returncode == 2 and "must be positive" in bad.stderr
+    bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--max-rounds", "0")
+    assert bad.returncode == 2 and "--max-rounds at least 1" in bad.stderr and "Traceback" not in bad.stderr
     bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint),
                   "--guidance-min-alpha-cumprod", "1.5", "--out", str(tmp_path / "never.npz"))
     assert bad.returncode == 2 and "--guidance-min-alpha-cumprod must lie in [0, 1], got 1.5" in bad.stderr
@@ -145,6 +152,36 @@ def test_guidance_restricted_to_steps_no_schedule_reaches_changes_nothing(traine
     plain, never, guided = (load_samples(tmp_path / f"{name}.npz")[0] for name in ("plain", "never", "guided"))
     np.testing.assert_array_equal(never.transl.numpy(), plain.transl.numpy())
     assert not np.array_equal(guided.transl.numpy(), plain.transl.numpy())
+
+
+def test_the_filter_draws_more_rounds_while_too_few_pass(trained, open_body):
+    from chairs_gen.data.prepared import PreparedDataset
+    from chairs_gen.sampling import SampleSettings, load_checkpoint_for_sampling, round_seed, sample_interactions
+
+    data, checkpoint = trained
+    model, num_points, _ = load_checkpoint_for_sampling(checkpoint)
+    obj = PreparedDataset(data, "train", num_points=num_points).object("stool_0_005")
+    state = obj.state({})
+
+    def draw(**options):
+        settings = SampleSettings(guidance=False, seed=11, max_body_penetration=1.0, max_contact=1.0, **options)
+        return sample_interactions(model, open_body, obj, state, settings, num_points=num_points)
+
+    # unfiltered, 8 drawn: the filter's first round of 4 x 2 (the same batch and seed)
+    depth = np.sort(draw(n=8, filter=False).scores["penetration_depth"])
+    threshold = float(depth[1] + depth[2]) / 2  # exactly 2 of the first round's 8 pass
+    one = draw(n=4, oversample=2, max_penetration=threshold, max_rounds=1)
+    assert (one.report["rounds"], one.report["drawn"], one.report["passed"], one.report["kept"]) == (1, 8, 2, 2)
+    more = draw(n=4, oversample=2, max_penetration=threshold, max_rounds=6)
+    rounds, passed = more.report["rounds"], more.report["passed"]
+    assert rounds >= 2 and more.report["drawn"] == 8 * rounds and (passed >= 4 or rounds == 6)
+    assert more.report["kept"] == min(4, passed) and (more.scores["penetration_depth"] <= threshold).all()
+    # round 0 is the single round's draw: its two passing candidates are among the kept (the best ranked)
+    kept = {round(float(v), 6) for v in more.scores["penetration_depth"]}
+    assert {round(float(v), 6) for v in one.scores["penetration_depth"]} <= kept or passed > 4
+    # when the first round is enough, it is the only one; the rounds' seeds are distinct
+    assert draw(n=4, oversample=2, max_penetration=1.0).report["rounds"] == 1
+    assert round_seed(11, 0) == 11 and len({round_seed(11, k) for k in range(6)}) == 6
 
 
 def test_an_open_label_is_drawn_from_the_head_and_none_drops_it(trained, open_body):
@@ -298,6 +335,16 @@ def test_the_datas_own_coverage_and_means_over_objects():
     assert weighted_mean(rows) == {"samples": 8, "apd_m": 2.5, "data_coverage_m": 0.5}
 
 
+def test_evaluation_draws_each_distinct_state_once():
+    from chairs_gen.eval.evaluate import distinct_states
+
+    rigid = torch.zeros(5, 0)  # no joints: every row is the one state
+    assert distinct_states(rigid, np.array([3, 1, 4, 0])) == [0]
+    states = torch.tensor([[0.1, 0.0], [0.2, 0.0], [0.1, 0.0], [0.1, 1e-6]])
+    assert distinct_states(states, np.array([2, 0, 1, 3])) == [0, 2, 3]  # row 0 repeats row 2
+    assert distinct_states(states, np.array([1, 3])) == [0, 1]
+
+
 def test_evaluate_compare_and_data_view(trained, tmp_path):
     data, checkpoint = trained
     out = tmp_path / "eval.json"
@@ -306,7 +353,7 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
                      "--quiet")
     assert result.returncode == 0, result.stderr
     report = __import__("json").loads(out.read_text())
-    assert report["filter_options"] == {"selection": "diverse", "oversample": 4.0}
+    assert report["filter_options"] == {"selection": "diverse", "oversample": 4.0, "max_rounds": 4}
     plain = report["variants"]["plain"]
     assert plain["overall"]["samples"] == 2 * len(report["objects"])  # no filter: every draw counts
     assert 0.0 <= plain["overall"]["plausible_rate"] <= 1.0
@@ -345,7 +392,7 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     expected = sum(r["penetration_depth_mm"] * r["samples"] for r in rows) / sum(r["samples"] for r in rows)
     assert a["variants"]["plain"]["articulated"]["penetration_depth_mm"] == pytest.approx(expected)
     assert a["variants"]["plain"]["articulated"]["samples"] == 4
-    assert a["filter_options"] == {"selection": "diverse", "oversample": 3.0}
+    assert a["filter_options"] == {"selection": "diverse", "oversample": 3.0, "max_rounds": 4}
     assert a["sampling_options"] == {"temperature": 0.8, "translation_temperature": 1.0}
     filtered = a["variants"]["filtered"]
     # the prior scored what the filter kept: its score is a column, the mean of the kept samples' scores

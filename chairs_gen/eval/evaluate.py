@@ -43,6 +43,18 @@ def _ground_truth(dataset: PreparedDataset, body) -> dict[str, dict]:
     return out
 
 
+def distinct_states(states: torch.Tensor, picks: np.ndarray) -> list[int]:
+    """Positions in `picks` (rows of `states`) whose state differs from every earlier pick's. The
+    samples of one state are drawn in one call, so that the filter chooses them together: a rigid
+    object's picks are all one (empty) state, and drawing them as separate calls would select
+    each part on its own, covering the same poses several times over."""
+    kept: list[int] = []
+    for position, pick in enumerate(picks):
+        if not any(torch.equal(states[pick], states[picks[k]]) for k in kept):
+            kept.append(position)
+    return kept
+
+
 def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: str = "test", n: int = 32,
              variants=tuple(VARIANTS), prior: str | os.PathLike | None = None, states_per_object: int = 4, seed: int = 0,
              objects: list[str] | None = None, progress=None, keep_samples: bool = False,
@@ -92,6 +104,8 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
             rng = np.random.default_rng([seed, zlib.crc32(object_id.encode())])
             picks = rng.permutation(len(gt["states"]))[:states_per_object]
             sample_seeds = rng.integers(2**31, size=len(picks))
+            distinct = distinct_states(gt["states"], picks)
+            picks, sample_seeds = picks[distinct], sample_seeds[distinct]
             counts = np.full(len(picks), n // len(picks))
             counts[: n - counts.sum()] += 1
             scores, joints, params = [], [], []
