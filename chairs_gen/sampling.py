@@ -179,6 +179,14 @@ def drop_reasons(scores: dict[str, np.ndarray], settings: SampleSettings) -> dic
     return reasons
 
 
+def dropped_mask(reasons: dict[str, np.ndarray], count: int) -> np.ndarray:
+    """(count,) True where any of `drop_reasons`' masks drops the candidate."""
+    dropped = np.zeros(count, dtype=bool)
+    for mask in reasons.values():
+        dropped |= mask
+    return dropped
+
+
 def ranking_key(scores: dict[str, np.ndarray]) -> np.ndarray:
     """Lower is better: penetration (both ways) and contact in metres, plus the prior score
     scaled to a few centimetres per unit when there is a prior."""
@@ -282,14 +290,12 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
         rounds.append(draw_candidates(model, body, obj, state, batch, sampler, guidance, settings,
                                       round_seed(settings.seed, len(rounds)), prior))
         if settings.filter:
-            passed += int((~np.any(list(drop_reasons(rounds[-1].scores, settings).values()), axis=0)).sum())
-    drawn_all = Candidates.cat(rounds) if len(rounds) > 1 else rounds[0]
+            passed += int((~dropped_mask(drop_reasons(rounds[-1].scores, settings), per_round)).sum())
+    drawn_all = Candidates.cat(rounds)
     params, scores = drawn_all.params, drawn_all.scores
     drawn = params.batch_size
     reasons = drop_reasons(scores, settings) if settings.filter else {}
-    dropped = np.zeros(drawn, dtype=bool)
-    for mask in reasons.values():
-        dropped |= mask
+    dropped = dropped_mask(reasons, drawn)
     ranked = np.argsort(ranking_key(scores), kind="stable")
     order = [int(i) for i in ranked if not dropped[i]]
     if settings.selection == "diverse" and len(order) > settings.n:
