@@ -26,7 +26,7 @@ def run_demo(out: str | os.PathLike = "demo.rrd", n: int = 4, seed: int = 0,
     import rerun as rr
 
     from chairs_gen.objects.procedural import generate_object
-    from chairs_gen.sampling import SampleSettings, drop_reasons, load_sampling_models, sample_interactions
+    from chairs_gen.sampling import SampleSettings, drop_reasons, dropped_mask, load_sampling_models, sample_interactions
     from chairs_gen.viz.recording import recording
     from chairs_gen.viz.samples import log_samples, samples_blueprint
 
@@ -51,7 +51,7 @@ def run_demo(out: str | os.PathLike = "demo.rrd", n: int = 4, seed: int = 0,
                 scores = samples.scores
                 # the filter's own thresholds, counted again on what was kept (it may keep the best
                 # failures when nothing passes)
-                plausible = ~np.any(list(drop_reasons(scores, settings).values()), axis=0)
+                plausible = ~dropped_mask(drop_reasons(scores, settings), len(scores["penetration_depth"]))
                 rows.append({"object": obj.name, "state": ", ".join(f"{k}={v:g}" for k, v in values.items()) or "default",
                              "drawn": samples.report["drawn"], "kept": samples.report["kept"],
                              "plausible": f"{int(plausible.sum())}/{len(plausible)}",
