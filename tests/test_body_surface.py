@@ -1,6 +1,6 @@
-"""Depth of points inside posed bodies (Warp BVH, winding number along a ray) against independent
-facts: analytic spheres (including two overlapping ones, a self-intersecting mesh) and
-point-cloud-utils' winding numbers and closest points on a seated body."""
+"""Depth of points inside posed bodies (Warp BVH, fast winding number) against independent facts:
+analytic spheres (including two overlapping ones, a self-intersecting mesh) and point-cloud-utils'
+winding numbers and closest points on seated bodies."""
 
 import numpy as np
 import point_cloud_utils as pcu
@@ -52,7 +52,11 @@ def test_depth_inside_a_seated_body_matches_point_cloud_utils(open_body):
         inside = pcu.triangle_soup_fast_winding_number(v, faces, p) > 0.5
         distance, _, _ = pcu.closest_points_on_mesh(p, v, faces)
         assert inside.sum() > 500  # seated thighs overlap the belly: these count too
-        assert ((depth[k].numpy() > 0) == inside).mean() >= 0.999
+        # every point off the surface classified as point-cloud-utils does (a count of crossings
+        # along one ray, used before, missed a crossing and put one point 4.6 mm outside inside)
+        off_surface = distance > 5e-4
+        assert off_surface.mean() > 0.95
+        np.testing.assert_array_equal(depth[k].numpy()[off_surface] > 0, inside[off_surface])
         both = inside & (depth[k].numpy() > 0)
         np.testing.assert_allclose(depth[k].numpy()[both], distance[both], atol=1e-5)
     # the BVHs are refit, not rebuilt: a smaller batch after a larger one reuses the first slots

@@ -3,10 +3,13 @@
 Why Warp: a body's faces never change, only its vertices, so each batch slot keeps one BVH that is
 built once and *refit* when the vertices move (~0.6 ms for a 27k-face body on this machine), where
 point-cloud-utils or embree rebuild their structure on every call (15-30 ms per body). Inside-ness is
-the winding number counted along a ray (exits minus entries), exact for closed meshes even where
-a posed body overlaps itself (seated thighs into the belly), where a closest-point pseudo-normal
-sign is wrong; the open body and SMPL-X are watertight. Warp runs its kernels on the CPU
-here and on CUDA when the vertices are CUDA tensors; kernels compile once into Warp's kernel cache.
+the mesh's generalized winding number (Warp's fast winding number, Barill et al. 2018, refit with the
+BVH) above 1/2, so a point inside two overlapping limbs (seated thighs into the belly) is inside,
+where a closest-point pseudo-normal sign is wrong. (Counting crossings along one ray, as this did
+before, is exact only if no crossing is missed; Warp's ray query misses some where a ray passes
+through overlapping limbs, and such points, centimetres from any surface, came out inside.) Warp runs
+its kernels on the CPU here and on CUDA when the vertices are CUDA tensors; kernels compile once into
+Warp's kernel cache.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ def _warp():
     @wp.kernel
     def depth_inside_kernel(meshes: wp.array(dtype=wp.uint64), points: wp.array2d(dtype=wp.vec3),
                             low: wp.array(dtype=wp.vec3), high: wp.array(dtype=wp.vec3),
-                            max_crossings: int, out: wp.array2d(dtype=float)):
+                            accuracy: float, out: wp.array2d(dtype=float)):
         body, i = wp.tid()
         p = points[body, i]
         lo = low[body]
@@ -38,26 +41,10 @@ def _warp():
         # outside the body's bounding box a point is outside the body: no query needed
         if p[0] < lo[0] or p[1] < lo[1] or p[2] < lo[2] or p[0] > hi[0] or p[1] > hi[1] or p[2] > hi[2]:
             return
-        mesh = meshes[body]
-        # winding number along a ray: +1 per exit, -1 per entry; a generic direction keeps the
-        # ray off the edges of axis-aligned geometry
-        direction = wp.normalize(wp.vec3(0.5422, 0.6213, 0.5657))
-        reach = wp.length(hi - lo)
-        start = p
-        winding = int(0)
-        for _ in range(max_crossings):
-            hit = wp.mesh_query_ray(mesh, start, direction, reach)
-            if not hit.result:
-                break
-            if hit.sign < 0.0:
-                winding += 1
-            else:
-                winding -= 1
-            start = start + direction * (hit.t + 1.0e-6)
-        if winding > 0:
-            closest = wp.mesh_query_point_no_sign(mesh, p, reach)
-            if closest.result:
-                out[body, i] = wp.length(wp.mesh_eval_position(mesh, closest.face, closest.u, closest.v) - p)
+        # the closest point on the surface, and the sign from the winding number (< 0: inside)
+        query = wp.mesh_query_point_sign_winding_number(meshes[body], p, wp.length(hi - lo), accuracy, 0.5)
+        if query.result and query.sign < 0.0:
+            out[body, i] = wp.length(wp.mesh_eval_position(meshes[body], query.face, query.u, query.v) - p)
 
     if torch.cuda.is_available():
         wp.init()
@@ -93,16 +80,18 @@ class BodySurfaces:
         for slot, body in enumerate(vertices):
             points = wp.from_torch(body.contiguous(), dtype=wp.vec3)
             if slot == len(self.meshes):
-                self.meshes.append(wp.Mesh(points=wp.clone(points), indices=self.indices))
+                self.meshes.append(wp.Mesh(points=wp.clone(points), indices=self.indices,
+                                           support_winding_number=True))
             else:
                 self.meshes[slot].points.assign(points)
                 self.meshes[slot].refit()
 
-    def depth_inside(self, vertices: torch.Tensor, points: torch.Tensor, max_crossings: int = 64) -> torch.Tensor:
+    def depth_inside(self, vertices: torch.Tensor, points: torch.Tensor, accuracy: float = 2.0) -> torch.Tensor:
         """(K, N) depth of points (K, N, 3) inside bodies (K, V, 3): distance to the surface, 0 outside.
 
-        Inside means a positive winding number, counted exactly along one ray (exits minus
-        entries), so a point inside two overlapping limbs is inside. Not differentiable.
+        Inside means a winding number above 1/2, so a point inside two overlapping limbs is inside;
+        `accuracy` is the fast winding number's (Warp's default: far clusters of faces are
+        approximated by their dipole beyond `accuracy` x their size). Not differentiable.
         """
         wp, kernel = _warp()
         vertices = vertices.detach().to(torch.float32)
@@ -113,7 +102,7 @@ class BodySurfaces:
         ids = wp.array([m.id for m in self.meshes[:len(vertices)]], dtype=wp.uint64, device=self.device)
         wp.launch(kernel, dim=points.shape[:2], device=self.device,
                   inputs=[ids, wp.from_torch(points, dtype=wp.vec3), wp.from_torch(low, dtype=wp.vec3),
-                          wp.from_torch(high, dtype=wp.vec3), max_crossings, wp.from_torch(out)])
+                          wp.from_torch(high, dtype=wp.vec3), float(accuracy), wp.from_torch(out)])
         wp.synchronize_device(self.device)
         return out
 

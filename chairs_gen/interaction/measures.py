@@ -1,7 +1,7 @@
 """Plausibility measures of bodies against an articulated object, batched.
 
 - `penetration_depth` (CHAIRS paper): the maximum depth of the object's surface inside the human
-  body: object surface points inside each body (winding number counted along a ray) and their
+  body: object surface points inside each body (generalized winding number above 1/2) and their
   distance to its surface (a closest-point query), on a refit Warp BVH per body (`body_surface.py`).
 - `body_penetration_max/mean`: depth of body vertices inside the object (object SDF); mean over the
   penetrating vertices (0 when none).
@@ -48,7 +48,7 @@ def object_in_body_depth(object_points: torch.Tensor, body_vertices: torch.Tenso
     """(K,) CHAIRS penetration depth: max depth of object points (K, N, 3) inside each body.
 
     Each point's depth inside its body comes from `BodySurfaces` (a refit BVH per body,
-    winding number along a ray); points outside a body's bounding box are skipped there. With
+    generalized winding number); points outside a body's bounding box are skipped there. With
     `body_to_object` (K,), the smallest object SDF over each body's vertices, bodies whose every
     vertex is more than 1 cm outside the object are skipped: object and body surfaces cannot cross
     there (vertices are ~1 cm apart), so no object point is inside.
