@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -84,13 +85,15 @@ def main() -> None:
                                                 guidance=PhysicsGuidance(objective, scale=1e3)),
                            args.repeats, warmup=1)
             row(f"sample 32, DDIM-20 + physics guidance ({guided / ddim:.1f}x)", guided, "< 3x")
-            # what `chairs-gen sample` draws with by default: the recipe's [model.sampling]
+            # what `chairs-gen sample` draws with by default (the recipe's [model.sampling], unguided), and
+            # with --guidance
             settings = SampleSettings().for_model(model)
-            sampler, guidance = sampler_and_guidance(model, body, obj, state, settings)
-            own = timed(lambda: model.sample(one, sampler, guidance=guidance, generator=generator()),
-                        args.repeats, warmup=1)
-            row(f"sample 32, the recipe's DDIM-{settings.steps} + guidance where abar >= "
-                f"{settings.guidance_min_alpha_cumprod:g}", own, "< 5000")
+            for guided in (False, True):
+                sampler, guidance = sampler_and_guidance(model, body, obj, state, replace(settings, guidance=guided))
+                own = timed(lambda: model.sample(one, sampler, guidance=guidance, generator=generator()),
+                            args.repeats, warmup=1)
+                where = f" + guidance where abar >= {settings.guidance_min_alpha_cumprod:g}" if guided else ""
+                row(f"sample 32, the recipe's DDIM-{settings.steps}{where}", own, "< 5000")
     shipped = load_model(default_model_dir("prior"))[1]  # the shipped prior: an ensemble of three defaults
     for name, prior in (("default", InteractionPrior(PriorConfig()).eval()), ("shipped ensemble", shipped),
                         ("paper size", InteractionPrior(PriorConfig.paper()).eval())):

@@ -646,7 +646,9 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--cfg-scale", type=float, default=defaults.cfg_scale,
                         help="classifier-free guidance scale (1: off)")
     sample.add_argument("--guidance", action=argparse.BooleanOptionalAction, default=defaults.guidance,
-                        help="physics guidance (penetration + contact) while sampling")
+                        help="physics guidance (penetration + contact) while sampling (default off: the filter "
+                             "keeps only plausible samples either way and unguided they stay nearer the data; with "
+                             "--no-filter it raises the plausible rate from about 49 to 91 %%)")
     sample.add_argument("--guidance-scale", type=float, default=defaults.guidance_scale, help="physics guidance strength")
     sample.add_argument("--guidance-min-alpha-cumprod", type=float, default=defaults.guidance_min_alpha_cumprod,
                         help="guide only at steps whose alphas_cumprod is at least this (0: every step; "

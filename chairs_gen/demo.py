@@ -42,7 +42,7 @@ def run_demo(out: str | os.PathLike = "demo.rrd", n: int = 4, seed: int = 0,
                 state = obj.state({k: v for k, v in values.items() if k in obj.joint_names})
                 if progress:
                     progress(f"{obj.name} {values or 'default state'}")
-                settings = SampleSettings(n=n, seed=seed + row, oversample=2.0)
+                settings = SampleSettings(n=n, seed=seed + row)  # the defaults `sample` runs
                 samples = sample_interactions(models.model, body, obj, state, settings, num_points=models.num_points,
                                               prior=models.prior)
                 log_samples(rec, obj, state, body, samples.params, samples.scores, root=f"demo/{row}",

@@ -1,9 +1,10 @@
 """Sampling interactions for one object at one articulation state: draw candidates from the
 diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
 penetration depth, body-side penetration, contact value, interaction prior score), drop those
-over the thresholds (drawing more rounds while fewer than `n` pass), rank the rest and keep `n` of them (the best ones, or a diverse set: the n
-that together stand closest to all that was drawn); optionally refine the kept ones by
-penetration removal. `load_sampling_models` finds the models (given or shipped) and the body they need.
+over the thresholds (drawing more rounds while fewer than `n` pass), rank the rest and keep `n` of them (by default a
+diverse set: the n that together stand closest to all that was drawn; or the n best ranked); optionally refine the
+kept ones by penetration removal. Physics guidance is off by default: the filter alone keeps only plausible samples,
+and unguided they stay nearer the data. `load_sampling_models` finds the models (given or shipped) and the body they need.
 Used by `chairs-gen sample`, `chairs-gen demo` and evaluation.
 """
 
@@ -48,13 +49,17 @@ class SampleSettings:
     # the body translation's alone; None: the model's, and where it names none, `temperature`
     translation_temperature: float | None = None
     cfg_scale: float = 1.0  # classifier-free guidance; 1: plain conditional
-    guidance: bool = True  # physics guidance (penetration + contact through the body and the SDF)
+    # physics guidance (penetration + contact through the body and the SDF). Off by default: with the
+    # filter on, every kept sample is plausible either way, and unguided the kept poses are nearer the
+    # data (precision 9.9 against 11.7 cm) and cover it better (13.3 against 16.2 cm); with the filter
+    # off it raises the plausible rate 49 -> 91 % (docs/results.md, 2026-12-18 08:11)
+    guidance: bool = False
     guidance_scale: float = 100.0  # measured best of 10 / 100 / 1000 on the chairs-like test objects
     guidance_clip: float = 0.1
     # guide only at steps with alphas_cumprod >= this (0: every step); None: the model's
     guidance_min_alpha_cumprod: float | None = None
     filter: bool = True
-    oversample: float = 3.0  # with the filter: candidates drawn per kept sample, each round
+    oversample: float = 6.0  # with the filter: candidates drawn per kept sample, each round
     # with the filter: while fewer than n have passed, draw another round of as many candidates
     # (another seed), up to this many rounds in all; 1: one round, whatever passes
     max_rounds: int = 4
@@ -63,8 +68,9 @@ class SampleSettings:
     max_contact: float = 0.02  # m, contact value (shortest body-object distance)
     max_prior_score: float | None = None  # ||mu|| of the prior; None: ranked by, never dropped for
     # which of the candidates that pass the filter are kept: "best": the n best ranked; "diverse":
-    # the n of those that pass that best cover every candidate drawn (`covering_selection`)
-    selection: str = "best"
+    # the n of those that pass that best cover every candidate drawn (`covering_selection`): as
+    # plausible, and as varied as the data (APD 1.01x; "best" 0.81x, the poses the ranking favours)
+    selection: str = "diverse"
     refine: bool = False
     seed: int = 0
     trajectory: bool = False

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import shutil
 import subprocess
 import sys
@@ -10,7 +11,7 @@ from pathlib import Path
 from conftest import run_cli
 
 from chairs_gen.demo import DEMO_OBJECTS
-from chairs_gen.sampling import default_model_dir
+from chairs_gen.sampling import SampleSettings, default_model_dir
 
 
 def test_the_shipped_models_are_installed_and_small():
@@ -27,13 +28,17 @@ def test_demo_writes_a_recording_and_a_summary(tmp_path):
     rrd = tmp_path / "demo.rrd"
     result = run_cli("demo", "--rrd", str(rrd), "--n", "2", "--quiet")
     assert result.returncode == 0, result.stderr
+    defaults = SampleSettings()  # the demo samples as `sample` does by default
+    per_round = math.ceil(2 * defaults.oversample)
     rows = [line for line in result.stdout.splitlines() if line.startswith("| ") and "object" not in line]
     assert len(rows) == sum(len(states) for _, _, states in DEMO_OBJECTS)
     for row in rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         drawn, kept = int(cells[2]), int(cells[3])
-        # 4 a round (2 x oversample 2), another while fewer than 2 have passed, up to 4 rounds
-        assert drawn in (4, 8, 12, 16) and 1 <= kept <= 2 and (kept == 2 or drawn == 16)
+        # n x the default oversample a round, another while fewer than 2 have passed, up to the default rounds
+        rounds = drawn // per_round
+        assert drawn == rounds * per_round and 1 <= rounds <= defaults.max_rounds
+        assert 1 <= kept <= 2 and (kept == 2 or rounds == defaults.max_rounds)
     assert rrd.stat().st_size > 100_000 and f"rerun {rrd}" in result.stdout
     # the blueprint's text view can show one document only: exactly one under /score_table
     rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")

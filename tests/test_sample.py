@@ -35,7 +35,7 @@ def test_sample_filters_ranks_and_saves(trained, tmp_path):
     out = tmp_path / "s.npz"
     result = run_cli("sample", "--object", f"{data}:office_chair_0_002", "--state", "seat_lift=0.05",
                      "--checkpoint", str(checkpoint), "--n", "4", "--oversample", "4", "--max-penetration", "0.05",
-                     "--max-contact", "0.05", "--out", str(out), "--seed", "3", "--temperature", "0.8",
+                     "--max-contact", "0.05", "--selection", "best", "--out", str(out), "--seed", "3", "--temperature", "0.8",
                      "--translation-temperature", "1", "--quiet")
     assert result.returncode == 0, result.stderr
     params, scores, metadata = load_samples(out)
@@ -147,7 +147,8 @@ def test_guidance_restricted_to_steps_no_schedule_reaches_changes_nothing(traine
     # every alphas_cumprod is < 1, so with the threshold at 1 guidance never acts: the unguided draw
     data, checkpoint = trained
     args = ["sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "3", "--no-filter", "--quiet"]
-    for name, extra in [("plain", ["--no-guidance"]), ("never", ["--guidance-min-alpha-cumprod", "1"]), ("guided", [])]:
+    for name, extra in [("plain", []), ("never", ["--guidance", "--guidance-min-alpha-cumprod", "1"]),
+                        ("guided", ["--guidance"])]:
         assert run_cli(*args, *extra, "--out", str(tmp_path / f"{name}.npz")).returncode == 0
     plain, never, guided = (load_samples(tmp_path / f"{name}.npz")[0] for name in ("plain", "never", "guided"))
     np.testing.assert_array_equal(never.transl.numpy(), plain.transl.numpy())
