@@ -468,13 +468,14 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
     from chairs_gen.sampling import SELECTIONS
 
     parser.add_argument("--oversample", type=float, default=defaults.oversample,
-                        help="candidates drawn per kept sample, each round (filter)")
+                        help="candidates drawn per kept sample, each round (filter; default %(default)g)")
     parser.add_argument("--max-rounds", type=int, default=defaults.max_rounds,
                         help="while fewer than --n have passed the filter, draw another round of candidates, up to "
-                             "this many rounds in all (1: a single round)")
+                             "this many rounds in all (1: a single round; default %(default)s)")
     parser.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
                         help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
-                             "together stand closest (mean joint distance) to every candidate drawn (k-medoids)")
+                             "together stand closest (mean joint distance) to every candidate drawn (k-medoids; "
+                             "the default: as plausible, and as varied as the data)")
 
 
 def _temperature(text: str) -> float:
@@ -655,7 +656,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "default: the model's own, 0 if it names none)")
     _temperature_arguments(sample)
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
-                        help="draw more candidates, drop implausible ones, keep the best --n")
+                        help="draw more candidates, drop implausible ones, keep --n of the rest (--selection)")
     _filter_selection_arguments(sample, defaults)
     sample.add_argument("--max-penetration", type=float, default=defaults.max_penetration,
                         help="m, filter threshold on penetration (both ways: object in body, body in object)")
