@@ -21,6 +21,11 @@ import os
 
 import torch
 
+# the fast winding number's accuracy (Warp's default): clusters of faces farther than this many times
+# their size are taken as their dipole; at 2 it equals point-cloud-utils' winding numbers on every
+# point checked near seated bodies (at 0.5 a fifth of them were wrong)
+WINDING_ACCURACY = 2.0
+
 
 @functools.cache
 def _warp():
@@ -86,12 +91,11 @@ class BodySurfaces:
                 self.meshes[slot].points.assign(points)
                 self.meshes[slot].refit()
 
-    def depth_inside(self, vertices: torch.Tensor, points: torch.Tensor, accuracy: float = 2.0) -> torch.Tensor:
+    def depth_inside(self, vertices: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
         """(K, N) depth of points (K, N, 3) inside bodies (K, V, 3): distance to the surface, 0 outside.
 
-        Inside means a winding number above 1/2, so a point inside two overlapping limbs is inside;
-        `accuracy` is the fast winding number's (Warp's default: far clusters of faces are
-        approximated by their dipole beyond `accuracy` x their size). Not differentiable.
+        Inside means a winding number above 1/2, so a point inside two overlapping limbs is inside.
+        Not differentiable.
         """
         wp, kernel = _warp()
         vertices = vertices.detach().to(torch.float32)
@@ -102,7 +106,7 @@ class BodySurfaces:
         ids = wp.array([m.id for m in self.meshes[:len(vertices)]], dtype=wp.uint64, device=self.device)
         wp.launch(kernel, dim=points.shape[:2], device=self.device,
                   inputs=[ids, wp.from_torch(points, dtype=wp.vec3), wp.from_torch(low, dtype=wp.vec3),
-                          wp.from_torch(high, dtype=wp.vec3), float(accuracy), wp.from_torch(out)])
+                          wp.from_torch(high, dtype=wp.vec3), WINDING_ACCURACY, wp.from_torch(out)])
         wp.synchronize_device(self.device)
         return out
 
