@@ -80,8 +80,10 @@ def test_resume_repeats_the_uninterrupted_loss_curve(tiny, tmp_path):
     run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "parts", progress=False,
                  overrides={**settings, "train.stop_at": 13})
     assert max(losses(tmp_path / "parts")) == 10  # logged every 5 steps: 5, 10 before the stop at 13
+    # new sampling defaults are not a new model: the run resumes, and its checkpoint carries them
     run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "parts", progress=False, resume=True,
-                 overrides=settings)
+                 overrides={**settings, "model.sampling.temperature": 0.5})
+    assert read_config(tmp_path / "parts" / "checkpoint")["model"]["config"]["sampling"]["temperature"] == 0.5
     whole, parts = losses(tmp_path / "whole"), losses(tmp_path / "parts")
     assert sorted(whole) == sorted(parts)
     for step in whole:

@@ -67,6 +67,12 @@ def _append_jsonl(path: Path, record: dict) -> None:
         f.write(json.dumps(record) + "\n")
 
 
+def _learned(description: dict) -> dict:
+    """A model description without its `sampling` tables: how a model is sampled is not learned, so
+    a run may resume with new sampling defaults (the checkpoints it writes then carry the new ones)."""
+    return {k: _learned(v) if isinstance(v, dict) else v for k, v in description.items() if k != "sampling"}
+
+
 def _truncate_metrics(path: Path, step: int) -> None:
     """On resume, drop records logged after the checkpoint (they will be logged again)."""
     if not path.exists():
@@ -133,8 +139,9 @@ class Trainer:
     def resume(self) -> None:
         directory = self.out / CHECKPOINT_DIR
         saved = read_config(directory)
-        differences = describe_config_difference(saved["model"], self.task.describe())
-        differences += describe_config_difference(saved["recipe"]["model"], self.recipe.model, "model.")
+        differences = describe_config_difference(_learned(saved["model"]), _learned(self.task.describe()))
+        differences += describe_config_difference(_learned(saved["recipe"]["model"]), _learned(self.recipe.model),
+                                                  "model.")
         if differences:
             raise ChairsGenError(f"{directory}: cannot resume, the model differs: " + "; ".join(differences[:4]))
         # the raw weights and the EMA shadow travel together in the training state
