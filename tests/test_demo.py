@@ -53,7 +53,8 @@ def test_the_shipped_model_sits_higher_on_a_higher_seat():
     model whose object tokens were nearly constant sampled the same height, 0.63 m, on a 0.47 m
     stool and a 0.68 m bar stool; with batch norm but SceneDiffuser's schedule, whose x_T keeps
     0.78 x0 and so pulls samples toward the training mean, the height rose by 0.6 x the seat's.
-    The model shipped at 3,000 steps: 1.14 x; at 6,000 steps: 1.44 x, 1.46 x at temperature 0.7, 1.44 x at 0.6 with the translation at 1.)"""
+    The model shipped at 3,000 steps: 1.14 x; at 6,000 steps: 1.44 x, 1.46 x at temperature 0.7, 1.44 x at 0.6 with the translation at 1;
+    at 12,000 steps: 1.38 x.)"""
     from chairs_gen.objects.procedural import generate_object
     from chairs_gen.sampling import SampleSettings, load_sampling_models, sample_interactions
 
