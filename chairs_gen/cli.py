@@ -11,12 +11,13 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import math
 import os
 import sys
 import warnings
 
 from chairs_gen import __version__
-from chairs_gen.errors import ChairsGenError
+from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 
 
 def _load(args):
@@ -108,10 +109,11 @@ def cmd_body_info(args) -> int:
 
 
 def cmd_body_view(args) -> int:
-    from chairs_gen.body import BodyParams, load_body_model
+    from chairs_gen.body import load_body_model
+    from chairs_gen.sampling import load_samples
     from chairs_gen.viz.bodies import write_body_recording
 
-    params = BodyParams.load(args.params)
+    params = load_samples(args.params)[0]  # an SMPL-X .npz, or the samples `sample` wrote
     model = load_body_model(args.body)
     write_body_recording(args.rrd, model, params, spacing=args.spacing)
     print(f"wrote {args.rrd} ({params.batch_size} bodies); open it with: rerun {args.rrd}")
@@ -198,6 +200,9 @@ def _load_sample_object(args):
     path = args.object
     head, sep, tail = path.rpartition(":")
     if sep and Path(head, "manifest.json").is_file():
+        from chairs_gen.data.prepared import read_manifest
+
+        read_manifest(head)  # a damaged dataset says so, rather than "no object"
         path = str(Path(head) / "objects" / tail)
         if not Path(path).is_dir():
             raise ChairsGenError(f"{head}: no object {tail!r} in this prepared dataset")
@@ -208,6 +213,9 @@ def _load_sample_object(args):
 def cmd_sample(args) -> int:
     from chairs_gen.sampling import SampleSettings, load_sampling_models, sample_interactions, settings_metadata
 
+    if args.trajectory and not args.rrd:
+        warnings.warn("--trajectory logs the denoising steps to the recording; without --rrd there is none",
+                      ChairsGenWarning)
     obj, state = _load_sample_object(args)
     models = load_sampling_models(args.checkpoint, args.prior, args.body, use_prior=args.filter)
     model, num_points, body, prior = models.model, models.num_points, models.body, models.prior
@@ -294,11 +302,10 @@ def cmd_evaluate(args) -> int:
         return _evaluate_prior(args)
     if args.plausible_negatives:
         raise ChairsGenError("--plausible-negatives measures an interaction prior; this checkpoint is a diffusion model")
-    bar = tqdm(desc="evaluate", unit="set", disable=args.quiet)
-    result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
-                      prior=args.prior, seed=args.seed, progress=lambda _: bar.update(),
-                      filter_options=_filter_options(args), sampling_options=_sampling_options(args))
-    bar.close()
+    with tqdm(desc="evaluate", unit="set", disable=args.quiet) as bar:  # closed (its line ended) on an error too
+        result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
+                          prior=args.prior, seed=args.seed, progress=lambda _: bar.update(),
+                          filter_options=_filter_options(args), sampling_options=_sampling_options(args))
     for variant, values in result["variants"].items():
         overall = values["overall"]
         print(f"{variant}: " + (", ".join(f"{k} {v:.4g}" for k, v in overall.items()) if overall["samples"]
@@ -354,11 +361,10 @@ def cmd_compare(args) -> int:
         if not sep or not name or not path:
             raise ChairsGenError(f"--run {item!r}: expected NAME=CHECKPOINT")
         runs[name] = path
-    bar = tqdm(desc="compare", unit="set", disable=args.quiet)
-    compare(runs, args.data, args.out, split=args.split, n=args.n, variants=args.variant, seed=args.seed,
-            progress=lambda _: bar.update(), prior=args.prior, filter_options=_filter_options(args),
-            sampling_options=_sampling_options(args))
-    bar.close()
+    with tqdm(desc="compare", unit="set", disable=args.quiet) as bar:
+        compare(runs, args.data, args.out, split=args.split, n=args.n, variants=args.variant, seed=args.seed,
+                progress=lambda _: bar.update(), prior=args.prior, filter_options=_filter_options(args),
+                sampling_options=_sampling_options(args))
     print(f"wrote {args.out}/report.md, plots and samples.rrd")
     return 0
 
@@ -379,7 +385,9 @@ def cmd_data_view(args) -> int:
         raise ChairsGenError(f"{args.dir}: the {args.split!r} split is empty")
     object_id = args.object or ids[0]
     if object_id not in ids:
-        raise ChairsGenError(f"{args.dir}: no object {object_id!r} in the {args.split} split; objects: {', '.join(ids)}")
+        elsewhere = next((o.get("split") for o in manifest["objects"] if o.get("id") == object_id), None)
+        where = f" (it is in the {elsewhere} split: --split {elsewhere})" if elsewhere else f"; objects: {', '.join(ids)}"
+        raise ChairsGenError(f"{args.dir}: no object {object_id!r} in the {args.split} split{where}")
     rows = [i for i, (o, _) in enumerate(dataset.rows) if o == object_id][: args.n]
     params = dataset.body_params().map(lambda t: t[torch.tensor(rows)])
     data = dataset.shards[object_id]
@@ -443,6 +451,37 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
+
+
+def _finite_float(text: str, low: float = -math.inf, low_included: bool = True) -> float:
+    """A finite float at or above `low` (above it, without `low_included`), else an argparse error."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < low or (value == low and not low_included):
+        bound = "" if low == -math.inf else f" {'>=' if low_included else '>'} {low:g}"
+        raise argparse.ArgumentTypeError(f"must be a finite number{bound}, got {text}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    return _finite_float(text, 0.0, low_included=False)
+
+
+def _non_negative_float(text: str) -> float:
+    return _finite_float(text, 0.0)
+
+
+def _at_least_one(text: str) -> float:
+    return _finite_float(text, 1.0)
+
+
 def _object_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("path", help="URDF file, object folder (object.urdf + object.json) or mesh (OBJ/PLY/STL/GLB)")
     parser.add_argument("--state", nargs="*", metavar="NAME=VALUE", default=[],
@@ -451,7 +490,8 @@ def _object_arguments(parser: argparse.ArgumentParser) -> None:
                         help="mesh axis that points up (plain meshes; default z)")
     parser.add_argument("--front-axis", default="x", choices=["x", "y", "z", "-x", "-y", "-z"],
                         help="mesh axis a seated person faces (plain meshes; default x)")
-    parser.add_argument("--scale", type=float, default=1.0, help="multiply coordinates by this (e.g. 0.001 for mm)")
+    parser.add_argument("--scale", type=_positive_float, default=1.0,
+                        help="multiply coordinates by this (e.g. 0.001 for mm)")
 
 
 def _body_argument(parser: argparse.ArgumentParser) -> None:
@@ -467,9 +507,9 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
     and `compare`)."""
     from chairs_gen.sampling import SELECTIONS
 
-    parser.add_argument("--oversample", type=float, default=defaults.oversample,
+    parser.add_argument("--oversample", type=_at_least_one, default=defaults.oversample,
                         help="candidates drawn per kept sample, each round (filter; default %(default)g)")
-    parser.add_argument("--max-rounds", type=int, default=defaults.max_rounds,
+    parser.add_argument("--max-rounds", type=_positive_int, default=defaults.max_rounds,
                         help="while fewer than --n have passed the filter, draw another round of candidates, up to "
                              "this many rounds in all (1: a single round; default %(default)s)")
     parser.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
@@ -527,10 +567,10 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Generate procedural articulated objects into DIR/<object_id>/.")
     gen.add_argument("--out", required=True, help="output folder")
     gen.add_argument("--n", type=_positive_int, required=True, help="number of objects")
-    gen.add_argument("--seed", type=int, default=0, help="random seed (same seed, same objects)")
+    gen.add_argument("--seed", type=_non_negative_int, default=0, help="random seed (same seed, same objects)")
     gen.add_argument("--family", nargs="+", choices=sorted(FAMILIES), help="families to cycle through (default: all)")
     _quiet_argument(gen)
-    gen.set_defaults(func=cmd_objects_generate)
+    gen.set_defaults(func=cmd_objects_generate, folder_outputs=("out",))
 
     info = sub.add_parser("info", help="parts, joints, bounding box and seat height",
                           description="Print an object's parts, joints, bounding box and seat height at a state.")
@@ -565,7 +605,7 @@ def build_parser() -> argparse.ArgumentParser:
     bview.add_argument("params", help=".npz with SMPL-X keys (transl, global_orient, body_pose, ...)")
     bview.add_argument("--rrd", required=True, help="output recording (.rrd)")
     _body_argument(bview)
-    bview.add_argument("--spacing", type=float, default=1.0, help="metres between bodies along +Y (0: overlaid)")
+    bview.add_argument("--spacing", type=_finite_float, default=1.0, help="metres between bodies along +Y (0: overlaid)")
     bview.set_defaults(func=cmd_body_view)
 
     data = commands.add_parser("data", help="datasets: synthesise, prepare real releases, inspect",
@@ -589,7 +629,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "of workers and threads")
     _body_argument(synth)
     _quiet_argument(synth)
-    synth.set_defaults(func=cmd_data_synth)
+    synth.set_defaults(func=cmd_data_synth, folder_outputs=("out",))
     prepare = dsub.add_parser("prepare", help="convert a CHAIRS or COUCH release into a prepared dataset",
                               description="Convert a real dataset release, read in its exact layout, into the "
                                           "prepared format (canonical frame, URDF objects, sharded npz). "
@@ -613,7 +653,7 @@ def build_parser() -> argparse.ArgumentParser:
                                              "{session: {subject: {chair: {angle: [3]}}}}")
     prepare.add_argument("--stride", type=_positive_int, default=5, help="COUCH: keep every STRIDE-th frame")
     _quiet_argument(prepare)
-    prepare.set_defaults(func=cmd_data_prepare)
+    prepare.set_defaults(func=cmd_data_prepare, folder_outputs=("out",))
     demo = commands.add_parser("demo", help="sample the shipped models on a few procedural chairs -> demo.rrd",
                                description="Generate a few procedural objects (articulated ones at two states), "
                                            "sample with the shipped models, filter, write a recording and print "
@@ -633,7 +673,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--state", nargs="*", metavar="NAME=VALUE", default=[], help="articulation state (rad or m)")
     sample.add_argument("--up-axis", default="z", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: up axis")
     sample.add_argument("--front-axis", default="x", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: front axis")
-    sample.add_argument("--scale", type=float, default=1.0, help="meshes: multiply coordinates by this")
+    sample.add_argument("--scale", type=_positive_float, default=1.0, help="meshes: multiply coordinates by this")
     sample.add_argument("--interaction", help="ask for one interaction (a pose program the model knows); 'none': "
                         "the label dropped (the pose marginal); default: open, each sample's interaction drawn "
                         "from the model's p(interaction | object) where it has one")
@@ -644,13 +684,14 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--sampler", choices=list(SAMPLERS), default=defaults.sampler)
     sample.add_argument("--steps", type=_positive_int, default=defaults.steps,
                         help="DDIM steps (default: the model's own, in its config's [model.sampling]; 20 if it names none)")
-    sample.add_argument("--cfg-scale", type=float, default=defaults.cfg_scale,
+    sample.add_argument("--cfg-scale", type=_finite_float, default=defaults.cfg_scale,
                         help="classifier-free guidance scale (1: off)")
     sample.add_argument("--guidance", action=argparse.BooleanOptionalAction, default=defaults.guidance,
                         help="physics guidance (penetration + contact) while sampling (default off: the filter "
                              "keeps only plausible samples either way and unguided they stay nearer the data; with "
                              "--no-filter it raises the plausible rate from about 49 to 91 %%)")
-    sample.add_argument("--guidance-scale", type=float, default=defaults.guidance_scale, help="physics guidance strength")
+    sample.add_argument("--guidance-scale", type=_non_negative_float, default=defaults.guidance_scale,
+                        help="physics guidance strength")
     sample.add_argument("--guidance-min-alpha-cumprod", type=float, default=defaults.guidance_min_alpha_cumprod,
                         help="guide only at steps whose alphas_cumprod is at least this (0: every step; "
                              "default: the model's own, 0 if it names none)")
@@ -658,20 +699,21 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
                         help="draw more candidates, drop implausible ones, keep --n of the rest (--selection)")
     _filter_selection_arguments(sample, defaults)
-    sample.add_argument("--max-penetration", type=float, default=defaults.max_penetration,
+    sample.add_argument("--max-penetration", type=_non_negative_float, default=defaults.max_penetration,
                         help="m, filter threshold on penetration (both ways: object in body, body in object)")
-    sample.add_argument("--max-contact", type=float, default=defaults.max_contact,
+    sample.add_argument("--max-contact", type=_non_negative_float, default=defaults.max_contact,
                         help="m, filter threshold on the contact value")
-    sample.add_argument("--max-prior-score", type=float, help="filter threshold on the prior score (default: rank only)")
+    sample.add_argument("--max-prior-score", type=_non_negative_float, help="filter threshold on the prior score (default: rank only)")
     sample.add_argument("--refine", action="store_true", help="run penetration removal on the kept samples")
     sample.add_argument("--trajectory", action="store_true", help="log the denoising steps too (--rrd)")
     sample.add_argument("--seed", type=int, default=defaults.seed)
-    sample.add_argument("--out", default="samples.npz", help="output .npz (SMPL-X keys + scores + metadata)")
+    sample.add_argument("--out", default="samples.npz",
+                        help="output .npz (SMPL-X keys + scores + metadata; default %(default)s)")
     sample.add_argument("--rrd", help="also write a rerun recording")
     sample.add_argument("--overlay", action="store_true", help="overlay the bodies on one object (default: a grid)")
     sample.add_argument("--spawn", action="store_true", help="open the viewer when one can start")
     _quiet_argument(sample)
-    sample.set_defaults(func=cmd_sample)
+    sample.set_defaults(func=cmd_sample, file_outputs=("out",))
     view = commands.add_parser("view", help="log saved samples to a rerun recording",
                                description="Log a samples .npz (from `chairs-gen sample`) to a rerun recording.")
     view.add_argument("samples", help="samples .npz")
@@ -729,7 +771,7 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--seed", type=int, default=0)
     comp.add_argument("--out", required=True, help="report folder")
     _quiet_argument(comp)
-    comp.set_defaults(func=cmd_compare)
+    comp.set_defaults(func=cmd_compare, folder_outputs=("out",))
     dinfo = dsub.add_parser("info", help="counts by split, family and program",
                             description="Print a prepared dataset's counts by split, family and program.")
     dinfo.add_argument("dir", help="prepared dataset folder (with manifest.json)")
@@ -747,14 +789,14 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--set", nargs="*", default=[], metavar="TABLE.KEY=VALUE",
                        help="override recipe values, e.g. train.steps=200 train.batch_size=16")
     _quiet_argument(train)
-    train.set_defaults(func=cmd_train)
+    train.set_defaults(func=cmd_train, folder_outputs=("out",))
     ensemble = commands.add_parser("ensemble", help="combine interaction priors trained from different seeds into one",
                                    description="Write one interaction-prior checkpoint that scores with the mean of "
                                                "its members' scores (priors trained with the same recipe and body, "
                                                "e.g. different train.seed). Use it as --prior or --checkpoint.")
     ensemble.add_argument("members", nargs="+", metavar="PRIOR", help="interaction-prior checkpoint folders (two or more)")
     ensemble.add_argument("--out", required=True, help="the ensemble's checkpoint folder")
-    ensemble.set_defaults(func=cmd_ensemble)
+    ensemble.set_defaults(func=cmd_ensemble, folder_outputs=("out",))
     return parser
 
 
@@ -762,10 +804,31 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"warning: {message}", file=sys.stderr)
 
 
+# options naming an output file wherever they appear (a `--json` that is a flag is a bool, not a path)
+FILE_OUTPUTS = ("rrd", "json")
+
+
+def _check_outputs(args) -> None:
+    """Fail before any work where an output cannot be written: a file where a folder goes, or the reverse."""
+    from pathlib import Path
+
+    from chairs_gen.files import check_output_file
+
+    for name in FILE_OUTPUTS + tuple(getattr(args, "file_outputs", ())):
+        value = getattr(args, name, None)
+        if isinstance(value, str):
+            check_output_file(value)
+    for name in getattr(args, "folder_outputs", ()):
+        value = getattr(args, name, None)
+        if isinstance(value, str) and Path(value).exists() and not Path(value).is_dir():
+            raise ChairsGenError(f"{value}: is a file; --{name} names a folder")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     warnings.showwarning = _one_line_warning
     try:
+        _check_outputs(args)
         return args.func(args)
     except ChairsGenError as exc:
         print(f"chairs-gen: error: {exc}", file=sys.stderr)
@@ -773,6 +836,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head` and friends
         sys.stderr.close()
         return 0
+    except KeyboardInterrupt:  # Ctrl-C: nothing half-written (every writer renames a finished file into place)
+        print("chairs-gen: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

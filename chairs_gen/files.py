@@ -27,16 +27,41 @@ def cache_dir(*parts: str) -> Path:
     return path
 
 
+def check_output_file(path: str | os.PathLike | None) -> None:
+    """Fail before any work where `path` (None: none asked for) cannot become a file: it is a folder,
+    or a folder on its way is a file."""
+    if path is None:
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise ChairsGenError(f"{path}: is a folder; give a file name")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ChairsGenError(f"{path}: {parent} is a file, not a folder")
+            break
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path next to `path`; rename it onto `path` only if the block succeeds."""
     path = Path(path)
+    check_output_file(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
     try:
         yield tmp
+        # mkstemp's file is private (0600); the finished one gets a new file's usual mode
+        if tmp.exists():
+            tmp.chmod(0o666 & ~_umask())
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -63,9 +88,10 @@ def write_text(path: str | os.PathLike, text: str) -> None:
 
 
 def read_versioned_json(path: str | os.PathLike, version: int, missing: str,
-                        error: type[ChairsGenError] = ChairsGenError) -> dict:
+                        error: type[ChairsGenError] = ChairsGenError, required: tuple[str, ...] = ()) -> dict:
     """A JSON file with a `format_version` entry: `missing` is the message when the file is absent;
-    malformed JSON and another version are errors too (of class `error`, a ChairsGenError)."""
+    malformed JSON, another version and a `required` key missing are errors too (of class `error`,
+    a ChairsGenError)."""
     path = Path(path)
     if not path.is_file():
         raise error(missing)
@@ -73,8 +99,12 @@ def read_versioned_json(path: str | os.PathLike, version: int, missing: str,
         data = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise error(f"{path}: malformed JSON ({exc})") from None
-    if data.get("format_version") != version:
-        raise error(f"{path}: format version {data.get('format_version')}, expected {version}")
+    if not isinstance(data, dict) or data.get("format_version") != version:
+        found = data.get("format_version") if isinstance(data, dict) else None
+        raise error(f"{path}: format version {found}, expected {version}")
+    absent = [key for key in required if key not in data]
+    if absent:
+        raise error(f"{path}: incomplete, without {', '.join(absent)}")
     return data
 
 

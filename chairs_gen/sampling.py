@@ -14,6 +14,7 @@ import json
 import math
 import os
 import warnings
+import zipfile
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -80,8 +81,19 @@ class SampleSettings:
             raise ChairsGenError(f"unknown sampler {self.sampler!r}; choose one of {', '.join(SAMPLERS)}")
         if self.selection not in SELECTIONS:
             raise ChairsGenError(f"unknown selection {self.selection!r}; choose one of {', '.join(SELECTIONS)}")
-        if self.n <= 0 or (self.steps is not None and self.steps <= 0) or self.oversample < 1 or self.max_rounds < 1:
-            raise ChairsGenError("--n and --steps must be positive, the oversampling and --max-rounds at least 1")
+        if self.n <= 0 or (self.steps is not None and self.steps <= 0):
+            raise ChairsGenError(f"--n and --steps must be positive, got {self.n} and {self.steps}")
+        if not (math.isfinite(self.oversample) and self.oversample >= 1) or self.max_rounds < 1:
+            raise ChairsGenError(f"--oversample and --max-rounds must be at least 1, got {self.oversample} and "
+                                 f"{self.max_rounds}")
+        thresholds = {"--max-penetration": self.max_penetration, "the body penetration threshold": self.max_body_penetration,
+                      "--max-contact": self.max_contact, "--max-prior-score": self.max_prior_score,
+                      "--guidance-scale": self.guidance_scale}
+        for name, value in thresholds.items():
+            if value is not None and not (math.isfinite(value) and value >= 0):
+                raise ChairsGenError(f"{name} must be a finite number >= 0, got {value}")
+        if not math.isfinite(self.cfg_scale):
+            raise ChairsGenError(f"--cfg-scale must be finite, got {self.cfg_scale}")
         from chairs_gen.models.diffusion import check_temperature
 
         for temperature in (self.temperature, self.translation_temperature):
@@ -120,12 +132,18 @@ class Samples:
 
 
 def load_samples(path: str | os.PathLike) -> tuple[BodyParams, dict[str, np.ndarray], dict]:
-    """(params, scores, metadata) from a file `Samples.save` wrote."""
-    keys = None
-    with np.load(path, allow_pickle=False) as data:
-        keys = set(data.files)
-        scores = {k.removeprefix("score_"): data[k] for k in keys if k.startswith("score_")}
-        metadata = json.loads(str(data["metadata"])) if "metadata" in keys else {}
+    """(params, scores, metadata) from a file `Samples.save` wrote (or any SMPL-X parameters `.npz`:
+    no scores, no metadata)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ChairsGenError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            keys = set(data.files)
+            scores = {k.removeprefix("score_"): data[k] for k in keys if k.startswith("score_")}
+            metadata = json.loads(str(data["metadata"])) if "metadata" in keys else {}
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # JSONDecodeError is a ValueError
+        raise ChairsGenError(f"{path}: not a samples .npz (SMPL-X keys, scores, metadata) ({exc})") from None
     params = BodyParams.load(path, extra_keys={k for k in keys if k.startswith("score_")} | {"metadata"})
     return params, scores, metadata
 
@@ -202,14 +220,18 @@ def ranking_key(scores: dict[str, np.ndarray]) -> np.ndarray:
     return key
 
 
-def covering_selection(joints: torch.Tensor, n: int, choices: list[int] | None = None) -> list[int]:
+def covering_selection(joints: torch.Tensor, n: int, choices: list[int] | None = None,
+                       targets: torch.Tensor | None = None) -> list[int]:
     """`n` indices, from `choices` (default: all), into `joints` (K, 22, 3), chosen greedily so that
     the mean over all K of the MPJPE to the nearest chosen one is smallest (greedy k-medoids): the
     kept poses then stand for the whole of what was drawn, spread over it in proportion to its
     density and without the outliers a farthest-point choice picks first. The objective is the
-    coverage metric (`eval.metrics`) with the candidates in place of the ground truth."""
+    coverage metric (`eval.metrics`) with the candidates in place of the ground truth. `targets`
+    (L, 22, 3): cover these instead of `joints` (with the ground truth: the best any choice from
+    the candidates could do, `benchmarks/selection_bound.py`)."""
     choices = list(range(len(joints))) if choices is None else list(choices)
-    distances = pairwise_mpjpe(joints, joints[choices])  # (K poses to cover, C choices)
+    targets = joints if targets is None else targets
+    distances = pairwise_mpjpe(targets, joints[choices])  # (poses to cover, C choices)
     nearest = torch.full_like(distances[:, 0], float("inf"))  # on the joints' device and dtype
     chosen: list[int] = []  # positions in `choices`
     while len(chosen) < min(n, len(choices)):

@@ -121,3 +121,108 @@ def test_a_bad_temperature_is_a_one_line_error(option, value):
     result = run_cli("sample", "--object", "anything", option, value)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert f"{option}: must be a finite number > 0, got {value}" in result.stderr
+
+
+@pytest.mark.parametrize("command, message", [
+    (["sample", "--object", "x", "--scale", "nan"], "--scale: must be a finite number > 0, got nan"),
+    (["sample", "--object", "x", "--scale", "0"], "--scale: must be a finite number > 0, got 0"),
+    (["objects", "info", "x", "--scale", "-1"], "--scale: must be a finite number > 0, got -1"),
+    (["objects", "generate", "--out", "o", "--n", "1", "--seed", "-5"], "--seed: must be 0 or more, got -5"),
+    (["sample", "--object", "x", "--max-penetration", "-1"], "--max-penetration: must be a finite number >= 0"),
+    (["sample", "--object", "x", "--max-contact", "nan"], "--max-contact: must be a finite number >= 0"),
+    (["sample", "--object", "x", "--cfg-scale", "inf"], "--cfg-scale: must be a finite number, got inf"),
+    (["sample", "--object", "x", "--guidance-scale", "nan"], "--guidance-scale: must be a finite number >= 0"),
+    (["sample", "--object", "x", "--oversample", "0.5"], "--oversample: must be a finite number >= 1, got 0.5"),
+    (["sample", "--object", "x", "--max-rounds", "0"], "--max-rounds: must be positive, got 0"),
+    (["body", "view", "p.npz", "--rrd", "x.rrd", "--spacing", "nan"], "--spacing: must be a finite number, got nan"),
+])
+def test_bad_numbers_are_argument_errors(command, message, capsys):
+    from chairs_gen.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(command)
+    assert exit_info.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_sample_settings_refuse_what_the_cli_refuses():
+    from chairs_gen.errors import ChairsGenError
+    from chairs_gen.sampling import SampleSettings
+
+    for fields, message in [({"max_penetration": -0.01}, "--max-penetration"), ({"max_contact": float("nan")}, "--max-contact"),
+                            ({"max_prior_score": float("inf")}, "--max-prior-score"), ({"cfg_scale": float("nan")}, "--cfg-scale"),
+                            ({"oversample": 0.5}, "--oversample"), ({"max_rounds": 0}, "--max-rounds"), ({"n": 0}, "--n")]:
+        with pytest.raises(ChairsGenError, match=message):
+            SampleSettings(**fields)
+    assert SampleSettings(max_penetration=0.0, max_contact=0.0).max_contact == 0.0  # impossible, not invalid: warned later
+
+
+def test_outputs_that_cannot_be_written_fail_before_any_work(tmp_path, capsys):
+    from chairs_gen.cli import main
+
+    folder, file = tmp_path / "folder.npz", tmp_path / "file"
+    folder.mkdir()
+    file.write_text("x")
+    # the object does not exist either: the output is checked first, before anything is loaded
+    cases = [(["sample", "--object", "nope", "--out", str(folder)], "is a folder; give a file name"),
+             (["sample", "--object", "nope", "--rrd", str(folder)], "is a folder; give a file name"),
+             (["sample", "--object", "nope", "--out", str(file / "s.npz")], "is a file, not a folder"),
+             (["view", "nope.npz", "--rrd", str(folder)], "is a folder; give a file name"),
+             (["objects", "view", "nope", "--rrd", str(folder)], "is a folder; give a file name"),
+             (["objects", "generate", "--out", str(file), "--n", "1"], "is a file; --out names a folder"),
+             (["evaluate", "--checkpoint", "nope", "--data", "nope", "--json", str(folder)], "is a folder")]
+    for command, message in cases:
+        assert main(command) == 2, command
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], (command, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "folder.npz"] and not any(folder.iterdir())
+
+
+@pytest.mark.parametrize("case", ["missing", "random bytes", "truncated", "folder", "pickled"])
+def test_view_of_a_file_that_is_not_samples(tmp_path, case, capsys):
+    from chairs_gen.cli import main
+
+    path = tmp_path / "s.npz"
+    if case == "random bytes":
+        path.write_bytes(np.random.default_rng(0).bytes(2000))
+    elif case == "truncated":
+        np.savez(path, transl=np.zeros((1, 3)), body_pose=np.zeros((1, 63)))
+        path.write_bytes(path.read_bytes()[:300])
+    elif case == "folder":
+        path.mkdir()
+    elif case == "pickled":
+        np.savez(path, transl=np.array([{"a": 1}], dtype=object))
+    out = tmp_path / "v.rrd"
+    assert main(["view", str(path), "--rrd", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and "Traceback" not in err[0], err
+    assert not out.exists()
+
+
+def test_an_interrupt_is_one_line_and_leaves_nothing(tmp_path, monkeypatch, capsys):
+    import chairs_gen.cli as cli
+    from chairs_gen.files import atomic_path
+
+    target = tmp_path / "out.npz"
+
+    def interrupted(args):
+        with atomic_path(target) as tmp:
+            tmp.write_bytes(b"half")
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "cmd_sample", interrupted)
+    assert cli.main(["sample", "--object", "x", "--out", str(target)]) == 130
+    assert capsys.readouterr().err.strip() == "chairs-gen: interrupted"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_written_files_get_the_usual_mode(tmp_path):
+    import os
+
+    from chairs_gen.files import write_json
+
+    mask = os.umask(0o022)
+    try:
+        write_json(tmp_path / "a.json", {"a": 1})
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "a.json").stat().st_mode & 0o777 == 0o644  # not mkstemp's private 0600

@@ -37,6 +37,10 @@ def test_view_writes_a_recording(open_body, tmp_path):
     result = run_cli("body", "view", str(tmp_path / "sit.npz"), "--rrd", str(tmp_path / "sit.rrd"))
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "sit.rrd").stat().st_size > 10000
+    # the samples file `sample` writes (its scores and metadata beside the SMPL-X keys) is bodies too
+    params.save(tmp_path / "samples.npz", score_contact=np.ones(2), metadata=np.array("{}"))
+    result = run_cli("body", "view", str(tmp_path / "samples.npz"), "--rrd", str(tmp_path / "samples.rrd"))
+    assert result.returncode == 0 and "(2 bodies)" in result.stdout, result.stderr
 
 
 @pytest.mark.parametrize("case", ["missing keys", "wrong shape", "nan", "unknown key", "no file"])

@@ -79,6 +79,19 @@ def test_cli_info_and_bad_input(dataset, tmp_path):
     assert bad.returncode == 2 and "not a prepared dataset" in bad.stderr and "Traceback" not in bad.stderr
     with pytest.raises(ChairsGenError, match="unknown split"):
         PreparedDataset(dataset, "holdout")
+    # a manifest that is JSON of the right version but lacks what a dataset needs
+    (tmp_path / "manifest.json").write_text(json.dumps({"format_version": 1, "objects": []}))
+    for command in (["data", "info", str(tmp_path)], ["data", "view", str(tmp_path), "--rrd", str(tmp_path / "x.rrd")]):
+        bad = run_cli(*command)
+        assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad.stderr
+        assert "incomplete, without body, counts, shards" in bad.stderr
+    assert not (tmp_path / "x.rrd").exists()
+    # an object of another split: the error says which
+    manifest = read_manifest(dataset)
+    train = next(o["id"] for o in manifest["objects"] if o["split"] == "train")
+    other = next(s for s in ("val", "test") if manifest["counts"].get(s))
+    bad = run_cli("data", "view", str(dataset), "--split", other, "--object", train, "--rrd", str(tmp_path / "x.rrd"))
+    assert bad.returncode == 2 and f"it is in the train split: --split train" in bad.stderr, bad.stderr
 
 
 def test_couch_like_is_three_rigid_chairs_and_a_sofa():

@@ -90,6 +90,15 @@ def test_covering_selection_picks_medoids_not_outliers():
     assert covering_selection(drawn, 1, choices=[6, 7, 8]) == [8]
     assert covering_selection(drawn[6:], 1) == [0]
     assert sorted(covering_selection(drawn, 5, choices=[8, 6, 7])) == [6, 7, 8]
+    # covering other poses (the ground truth): candidates at x = 0, 0.5, 1 and 2 m, targets at
+    # 0.9 and 1.1 m and 1.9 m: one pick, the one at 1 m (0.1 + 0.1 + 0.9 m in all, against 0.5 +
+    # 0.7 + 0.2 m from 2 m); two, 1 m and 2 m; the candidates' own medoid would be 0.5 m
+    candidates = _poses_at([[0, 0, 0], [0.5, 0, 0], [1, 0, 0], [2, 0, 0]])
+    targets = _poses_at([[0.9, 0, 0], [1.1, 0, 0], [1.9, 0, 0]])
+    assert covering_selection(candidates, 1, targets=targets) == [2]
+    assert covering_selection(candidates, 2, targets=targets) == [2, 3]
+    assert covering_selection(candidates, 1, choices=[0, 1], targets=targets) == [1]
+    assert covering_selection(candidates, 1) in ([1], [2])  # 0.5 and 1 m tie covering the candidates themselves
 
 
 def test_diverse_selection_keeps_passing_candidates_other_than_the_best(trained, tmp_path):
@@ -124,7 +133,7 @@ def test_impossible_thresholds_keep_the_best_and_say_so(trained, tmp_path):
     bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "0")
     assert bad.returncode == 2 and "must be positive" in bad.stderr
     bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--max-rounds", "0")
-    assert bad.returncode == 2 and "--max-rounds at least 1" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "--max-rounds: must be positive, got 0" in bad.stderr and "Traceback" not in bad.stderr
     bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint),
                   "--guidance-min-alpha-cumprod", "1.5", "--out", str(tmp_path / "never.npz"))
     assert bad.returncode == 2 and "--guidance-min-alpha-cumprod must lie in [0, 1], got 1.5" in bad.stderr
@@ -344,6 +353,21 @@ def test_evaluation_draws_each_distinct_state_once():
     states = torch.tensor([[0.1, 0.0], [0.2, 0.0], [0.1, 0.0], [0.1, 1e-6]])
     assert distinct_states(states, np.array([2, 0, 1, 3])) == [0, 2, 3]  # row 0 repeats row 2
     assert distinct_states(states, np.array([1, 3])) == [0, 1]
+
+
+def test_evaluation_splits_n_over_the_distinct_states():
+    from chairs_gen.eval.evaluate import object_draws
+
+    rigid = object_draws("stool", torch.zeros(50, 0), 32, seed=0)
+    assert len(rigid) == 1 and rigid[0][1] == 32  # a rigid object: all 32 in one draw
+    states = torch.rand(50, 2, generator=torch.Generator().manual_seed(0))
+    draws = object_draws("recliner", states, 10, seed=0)
+    assert sorted(count for _, count, _ in draws) == [2, 2, 3, 3]  # 10 over 4 states, as even as it goes
+    assert len({row for row, _, _ in draws}) == 4 and all(0 <= row < 50 for row, _, _ in draws)
+    assert object_draws("recliner", states, 10, seed=0) == draws  # by name and seed
+    assert object_draws("recliner", states, 10, seed=1) != draws
+    assert object_draws("armchair", states, 10, seed=0) != draws
+    assert [count for _, count, _ in object_draws("recliner", states, 3, seed=0)] == [1, 1, 1]  # fewer than states
 
 
 def test_evaluate_compare_and_data_view(trained, tmp_path):

@@ -10,6 +10,7 @@ Rotations are (..., 3, 3) matrices; conversions to axis-angle and 6D go through
 from __future__ import annotations
 
 import os
+import zipfile
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -164,7 +165,7 @@ class BodyParams:
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files if k not in IGNORED_KEYS}
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
             raise BodyParamsError(f"{path}: not a readable .npz without pickled objects ({exc})") from None
         unknown = set(arrays) - PARAM_KEYS - AMASS_KEYS - set(extra_keys)
         if unknown:

@@ -73,7 +73,8 @@ def write_manifest(directory: str | os.PathLike, dataset: str, objects: list[dic
 
 def read_manifest(directory: str | os.PathLike) -> dict:
     return read_versioned_json(Path(directory) / "manifest.json", FORMAT_VERSION,
-                               f"{directory}: not a prepared dataset (no manifest.json)")
+                               f"{directory}: not a prepared dataset (no manifest.json)",
+                               required=("body", "counts", "objects", "shards"))
 
 
 class PreparedDataset(Dataset):

@@ -55,6 +55,22 @@ def distinct_states(states: torch.Tensor, picks: np.ndarray) -> list[int]:
     return kept
 
 
+def object_draws(object_id: str, states: torch.Tensor, n: int, seed: int,
+                 states_per_object: int = 4) -> list[tuple[int, int, int]]:
+    """How the evaluation samples one object: (row of `states`, sample count, sampling seed) per
+    draw, `n` samples over `states_per_object` of its ground-truth states (each distinct state
+    drawn once, `distinct_states`). The states and seeds depend on the object's name, so that two
+    objects get independent draws, the same for every run and variant (comparisons stay paired)."""
+    rng = np.random.default_rng([seed, zlib.crc32(object_id.encode())])
+    picks = rng.permutation(len(states))[:states_per_object]
+    sample_seeds = rng.integers(2**31, size=len(picks))
+    distinct = distinct_states(states, picks)
+    picks, sample_seeds = picks[distinct], sample_seeds[distinct]
+    counts = np.full(len(picks), n // len(picks))
+    counts[: n - counts.sum()] += 1
+    return [(int(p), int(c), int(s)) for p, c, s in zip(picks, counts, sample_seeds) if c > 0]
+
+
 def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: str = "test", n: int = 32,
              variants=tuple(VARIANTS), prior: str | os.PathLike | None = None, states_per_object: int = 4, seed: int = 0,
              objects: list[str] | None = None, progress=None, keep_samples: bool = False,
@@ -99,23 +115,12 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
         for object_id in chosen:
             obj = dataset.object(object_id)
             gt = truth[object_id]
-            # the states and the sampling seeds depend on the object's name, so that two objects get
-            # independent draws (the same for every run and variant, which keeps comparisons paired)
-            rng = np.random.default_rng([seed, zlib.crc32(object_id.encode())])
-            picks = rng.permutation(len(gt["states"]))[:states_per_object]
-            sample_seeds = rng.integers(2**31, size=len(picks))
-            distinct = distinct_states(gt["states"], picks)
-            picks, sample_seeds = picks[distinct], sample_seeds[distinct]
-            counts = np.full(len(picks), n // len(picks))
-            counts[: n - counts.sum()] += 1
             scores, joints, params = [], [], []
-            for pick, count, sample_seed in zip(picks, counts, sample_seeds):
-                if count == 0:
-                    continue
+            for pick, count, sample_seed in object_draws(object_id, gt["states"], n, seed, states_per_object):
                 options = {**VARIANTS[variant], **sampling_options}
                 if options["filter"]:
                     options.update(filter_options)
-                settings = SampleSettings(n=int(count), seed=int(sample_seed), **options)
+                settings = SampleSettings(n=count, seed=sample_seed, **options)
                 if progress:
                     progress(f"{variant}: {object_id}")
                 samples = sample_interactions(model, body, obj, gt["states"][pick], settings, num_points=num_points,

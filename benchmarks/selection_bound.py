@@ -1,0 +1,105 @@
+"""How well choices from a model's candidates can cover a split's poses, up to one that sees them.
+
+    python benchmarks/selection_bound.py --data datasets/chairs-like [--checkpoint DIR] [--prior DIR] \\
+        [--split test] [--n 32] [--oversample 6] [--seed 0]
+
+Each object is drawn as `chairs-gen evaluate` draws it (`eval.evaluate.object_draws`: the same
+states and seeds), one round of `--oversample` candidates per kept sample, unfiltered, and each
+draw's candidates are kept by:
+- best: the best ranked of those that pass the filter's thresholds (`--selection best`, one round);
+- diverse (the filter's, one round): `sampling.covering_selection` of those that pass, covering all
+  drawn, as `sample_interactions` chooses;
+- diverse, no filter: the same, choosing from all;
+- oracle, of those that pass / of all: the greedy choice that covers the object's ground-truth poses
+  themselves (`covering_selection(..., targets=)`), which no sampler can make: a bound on what any
+  selection from these candidates reaches.
+Prints coverage, precision and APD (means over objects, weighted by samples kept, as `evaluate`
+averages them) per choice. With the oracles far below the diverse filter, a better selection could
+still gain; with the oracle of those that pass near it, the candidates (the model) limit coverage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CHOICES = ("best, of those that pass", "diverse (the filter's, one round)", "diverse, no filter",
+           "oracle, of those that pass", "oracle, of all")
+
+
+def choose(joints, scores, count: int, truth) -> dict[str, list[int]]:
+    """Each of `CHOICES`' `count` indices into one draw's candidates (joints (K, 22, 3))."""
+    import numpy as np
+
+    from chairs_gen.sampling import SampleSettings, covering_selection, drop_reasons, dropped_mask, ranking_key
+
+    dropped = dropped_mask(drop_reasons(scores, SampleSettings()), len(joints))
+    passed = [i for i in range(len(joints)) if not dropped[i]]
+    ranked = [int(i) for i in np.argsort(ranking_key(scores), kind="stable") if not dropped[i]]
+    return {CHOICES[0]: ranked[:count],
+            CHOICES[1]: covering_selection(joints, count, choices=ranked) if ranked else [],
+            CHOICES[2]: covering_selection(joints, count),
+            CHOICES[3]: covering_selection(joints, count, choices=passed, targets=truth) if passed else [],
+            CHOICES[4]: covering_selection(joints, count, targets=truth)}
+
+
+def main() -> None:
+    from chairs_gen.cli import _positive_int
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", required=True, help="prepared dataset folder")
+    parser.add_argument("--checkpoint", default=str(ROOT / "chairs_gen" / "assets" / "models" / "diffusion"))
+    parser.add_argument("--prior", default=str(ROOT / "chairs_gen" / "assets" / "models" / "prior"),
+                        help="the prior whose score ranks the candidates, as the filter ranks them")
+    parser.add_argument("--split", default="test")
+    parser.add_argument("--n", type=_positive_int, default=32, help="samples per object")
+    parser.add_argument("--oversample", type=float, default=6.0, help="candidates per kept sample")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    import numpy as np
+    import torch
+    from tqdm import tqdm
+
+    from chairs_gen.data.prepared import PreparedDataset
+    from chairs_gen.eval.evaluate import _ground_truth, object_draws
+    from chairs_gen.eval.metrics import BODY_JOINTS, apd, coverage, precision
+    from chairs_gen.sampling import SampleSettings, load_sampling_models, sample_interactions
+
+    models = load_sampling_models(args.checkpoint, args.prior)
+    dataset = PreparedDataset(args.data, args.split, num_points=models.num_points)
+    truth = _ground_truth(dataset, models.body)
+    draws = [(object_id, *draw) for object_id in sorted(truth)
+             for draw in object_draws(object_id, truth[object_id]["states"], args.n, args.seed)]
+    kept = {object_id: {name: [] for name in CHOICES} for object_id in truth}
+    for object_id, pick, count, seed in tqdm(draws, desc="draws", unit="draw"):
+        gt = truth[object_id]
+        settings = SampleSettings(n=math.ceil(count * args.oversample), seed=seed, filter=False)
+        candidates = sample_interactions(models.model, models.body, dataset.object(object_id), gt["states"][pick],
+                                         settings, num_points=models.num_points, prior=models.prior)
+        with torch.no_grad():
+            joints = models.body(candidates.params).joints[:, :BODY_JOINTS]
+        for name, chosen in choose(joints, candidates.scores, count, gt["joints"][:, :BODY_JOINTS]).items():
+            kept[object_id][name].append(joints[chosen])
+
+    print(f"{args.data} {args.split}: {len(truth)} objects, n = {args.n}, {args.oversample:g} candidates per kept "
+          f"sample (one round), seed {args.seed}; means over objects weighted by samples kept")
+    print("| choice | kept | coverage m | precision m | APD / the data's |")
+    print("|---|---|---|---|---|")
+    for name in CHOICES:
+        rows = []
+        for object_id, by_choice in kept.items():
+            samples = torch.cat(by_choice[name])
+            if len(samples):
+                ground = truth[object_id]["joints"][:, :BODY_JOINTS]
+                rows.append((len(samples), coverage(samples, ground), precision(samples, ground),
+                             apd(samples) / apd(ground)))
+        weights = np.array([r[0] for r in rows], dtype=float)
+        mean = [float(np.average([r[k] for r in rows], weights=weights)) for k in (1, 2, 3)]
+        print(f"| {name} | {int(weights.sum())} | {mean[0]:.4f} | {mean[1]:.4f} | {mean[2]:.2f}x |")
+
+
+if __name__ == "__main__":
+    main()
