@@ -2,7 +2,7 @@
 contrastive) against the same model without the contrastive term, trained on the same data with
 the same seed and steps, scored on held-out objects (AUROC of real vs perturbed pairs).
 
-    python benchmarks/prior_ablation.py --data datasets/chairs-like [--out runs/ablation] [--set train.epochs=4]
+    python benchmarks/prior_ablation.py --data datasets/chairs-like [--out runs/prior_ablation] [--set train.epochs=4]
 
 Target: AUROC >= 0.9 on the chairs-like test split for the four-loss model, above the ablation.
 """
