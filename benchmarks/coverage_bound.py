@@ -69,11 +69,11 @@ def main() -> None:
 
     from chairs_gen.body.load import load_body_model, spec_of_model_name
     from chairs_gen.data.prepared import PreparedDataset, read_manifest
-    from chairs_gen.eval.evaluate import _ground_truth
+    from chairs_gen.eval.evaluate import ground_truth_by_object
     from chairs_gen.eval.metrics import BODY_JOINTS
 
     body = load_body_model(spec_of_model_name(read_manifest(args.data)["body"]))
-    truth = _ground_truth(PreparedDataset(args.data, args.split, num_points=64), body)
+    truth = ground_truth_by_object(PreparedDataset(args.data, args.split, num_points=64), body)
     poses = []
     for gt in truth.values():
         joints = gt["joints"][:, :BODY_JOINTS]

@@ -64,13 +64,13 @@ def main() -> None:
     from tqdm import tqdm
 
     from chairs_gen.data.prepared import PreparedDataset
-    from chairs_gen.eval.evaluate import _ground_truth, object_draws
+    from chairs_gen.eval.evaluate import ground_truth_by_object, object_draws
     from chairs_gen.eval.metrics import BODY_JOINTS, apd, coverage, precision
     from chairs_gen.sampling import SampleSettings, load_sampling_models, sample_interactions
 
     models = load_sampling_models(args.checkpoint, args.prior)
     dataset = PreparedDataset(args.data, args.split, num_points=models.num_points)
-    truth = _ground_truth(dataset, models.body)
+    truth = ground_truth_by_object(dataset, models.body)
     draws = [(object_id, *draw) for object_id in sorted(truth)
              for draw in object_draws(object_id, truth[object_id]["states"], args.n, args.seed)]
     kept = {object_id: {name: [] for name in CHOICES} for object_id in truth}

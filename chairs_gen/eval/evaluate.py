@@ -30,7 +30,7 @@ HIGHER_IS_BETTER = {"penetration_depth_mm": False, "body_penetration_mm": False,
                     "coverage_m": False, "precision_m": False, "prior_score": False}
 
 
-def _ground_truth(dataset: PreparedDataset, body) -> dict[str, dict]:
+def ground_truth_by_object(dataset: PreparedDataset, body) -> dict[str, dict]:
     """Per object: its rows' bodies (joints) and states."""
     params = dataset.body_params()
     out = {}
@@ -99,7 +99,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     dataset = PreparedDataset(data, split, num_points=num_points)
     if len(dataset) == 0:
         raise ChairsGenError(f"{data}: the {split!r} split is empty")
-    truth = _ground_truth(dataset, body)
+    truth = ground_truth_by_object(dataset, body)
     chosen = sorted(truth) if objects is None else [o for o in objects if o in truth]
     result = {"checkpoint": str(checkpoint), "data": str(data), "split": split, "n": n, "seed": seed, "body": body_spec,
               "sampling": dataclasses.asdict(model.sampling),  # the model's own steps and guidance onset
