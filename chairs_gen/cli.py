@@ -386,7 +386,8 @@ def cmd_data_view(args) -> int:
     object_id = args.object or ids[0]
     if object_id not in ids:
         elsewhere = next((o.get("split") for o in manifest["objects"] if o.get("id") == object_id), None)
-        where = f" (it is in the {elsewhere} split: --split {elsewhere})" if elsewhere else f"; objects: {', '.join(ids)}"
+        where = (f" (it is in the {elsewhere} split: --split {elsewhere})" if elsewhere
+                 else f"; objects: {', '.join(ids)}")
         raise ChairsGenError(f"{args.dir}: no object {object_id!r} in the {args.split} split{where}")
     rows = [i for i, (o, _) in enumerate(dataset.rows) if o == object_id][: args.n]
     params = dataset.body_params().map(lambda t: t[torch.tensor(rows)])
@@ -703,7 +704,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="m, filter threshold on penetration (both ways: object in body, body in object)")
     sample.add_argument("--max-contact", type=_non_negative_float, default=defaults.max_contact,
                         help="m, filter threshold on the contact value")
-    sample.add_argument("--max-prior-score", type=_non_negative_float, help="filter threshold on the prior score (default: rank only)")
+    sample.add_argument("--max-prior-score", type=_non_negative_float,
+                        help="filter threshold on the prior score (default: rank only)")
     sample.add_argument("--refine", action="store_true", help="run penetration removal on the kept samples")
     sample.add_argument("--trajectory", action="store_true", help="log the denoising steps too (--rrd)")
     sample.add_argument("--seed", type=int, default=defaults.seed)

@@ -42,10 +42,13 @@ def check_output_file(path: str | os.PathLike | None) -> None:
             break
 
 
-def _umask() -> int:
-    mask = os.umask(0)
+def _read_umask() -> int:
+    mask = os.umask(0)  # the only way to read it is to set it: done once, at import, before any thread runs
     os.umask(mask)
     return mask
+
+
+_UMASK = _read_umask()
 
 
 @contextlib.contextmanager
@@ -61,7 +64,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         yield tmp
         # mkstemp's file is private (0600); the finished one gets a new file's usual mode
         if tmp.exists():
-            tmp.chmod(0o666 & ~_umask())
+            tmp.chmod(0o666 & ~_UMASK)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

@@ -86,7 +86,7 @@ class SampleSettings:
         if not (math.isfinite(self.oversample) and self.oversample >= 1) or self.max_rounds < 1:
             raise ChairsGenError(f"--oversample and --max-rounds must be at least 1, got {self.oversample} and "
                                  f"{self.max_rounds}")
-        thresholds = {"--max-penetration": self.max_penetration, "the body penetration threshold": self.max_body_penetration,
+        thresholds = {"--max-penetration": self.max_penetration, "max_body_penetration": self.max_body_penetration,
                       "--max-contact": self.max_contact, "--max-prior-score": self.max_prior_score,
                       "--guidance-scale": self.guidance_scale}
         for name, value in thresholds.items():

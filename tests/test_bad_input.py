@@ -148,12 +148,14 @@ def test_sample_settings_refuse_what_the_cli_refuses():
     from chairs_gen.errors import ChairsGenError
     from chairs_gen.sampling import SampleSettings
 
-    for fields, message in [({"max_penetration": -0.01}, "--max-penetration"), ({"max_contact": float("nan")}, "--max-contact"),
-                            ({"max_prior_score": float("inf")}, "--max-prior-score"), ({"cfg_scale": float("nan")}, "--cfg-scale"),
-                            ({"oversample": 0.5}, "--oversample"), ({"max_rounds": 0}, "--max-rounds"), ({"n": 0}, "--n")]:
+    refused = [({"max_penetration": -0.01}, "--max-penetration"), ({"max_contact": float("nan")}, "--max-contact"),
+               ({"max_prior_score": float("inf")}, "--max-prior-score"), ({"cfg_scale": float("nan")}, "--cfg-scale"),
+               ({"oversample": 0.5}, "--oversample"), ({"max_rounds": 0}, "--max-rounds"), ({"n": 0}, "--n")]
+    for fields, message in refused:
         with pytest.raises(ChairsGenError, match=message):
             SampleSettings(**fields)
-    assert SampleSettings(max_penetration=0.0, max_contact=0.0).max_contact == 0.0  # impossible, not invalid: warned later
+    # impossible thresholds are not invalid ones: the filter keeps the best and says so
+    assert SampleSettings(max_penetration=0.0, max_contact=0.0).max_contact == 0.0
 
 
 def test_outputs_that_cannot_be_written_fail_before_any_work(tmp_path, capsys):

@@ -133,7 +133,8 @@ def test_impossible_thresholds_keep_the_best_and_say_so(trained, tmp_path):
     bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "0")
     assert bad.returncode == 2 and "must be positive" in bad.stderr
     bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--max-rounds", "0")
-    assert bad.returncode == 2 and "--max-rounds: must be positive, got 0" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert "--max-rounds: must be positive, got 0" in bad.stderr
     bad = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint),
                   "--guidance-min-alpha-cumprod", "1.5", "--out", str(tmp_path / "never.npz"))
     assert bad.returncode == 2 and "--guidance-min-alpha-cumprod must lie in [0, 1], got 1.5" in bad.stderr
