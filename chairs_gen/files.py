@@ -11,6 +11,7 @@ import os
 import pickle
 import shutil
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Iterator
 
@@ -121,10 +122,16 @@ def save_npz(path: str | os.PathLike, **arrays: np.ndarray) -> None:
             np.savez(f, **arrays)
 
 
-def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """Load an `.npz` without ever unpickling."""
-    with np.load(path, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
+def load_npz(path: str | os.PathLike, error: type[ChairsGenError] = ChairsGenError) -> dict[str, np.ndarray]:
+    """Load an `.npz` without ever unpickling; a missing, damaged or pickled file is an `error`."""
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise error(f"{path}: not a readable .npz without pickled objects ({exc})") from None
 
 
 # --------------------------------------------------------------------------- restricted unpickling

@@ -14,7 +14,6 @@ import json
 import math
 import os
 import warnings
-import zipfile
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -28,6 +27,7 @@ from chairs_gen.body.voxels import voxelize
 from chairs_gen.data.prepared import MAX_JOINTS
 from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 from chairs_gen.eval.metrics import pairwise_mpjpe
+from chairs_gen.files import load_npz
 from chairs_gen.interaction.measures import score_interactions
 from chairs_gen.objects.articulated import ArticulatedObject
 
@@ -134,17 +134,13 @@ class Samples:
 def load_samples(path: str | os.PathLike) -> tuple[BodyParams, dict[str, np.ndarray], dict]:
     """(params, scores, metadata) from a file `Samples.save` wrote (or any SMPL-X parameters `.npz`:
     no scores, no metadata)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ChairsGenError(f"{path}: no such file")
+    arrays = load_npz(path)
+    scores = {k.removeprefix("score_"): v for k, v in arrays.items() if k.startswith("score_")}
     try:
-        with np.load(path, allow_pickle=False) as data:
-            keys = set(data.files)
-            scores = {k.removeprefix("score_"): data[k] for k in keys if k.startswith("score_")}
-            metadata = json.loads(str(data["metadata"])) if "metadata" in keys else {}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # JSONDecodeError is a ValueError
-        raise ChairsGenError(f"{path}: not a samples .npz (SMPL-X keys, scores, metadata) ({exc})") from None
-    params = BodyParams.load(path, extra_keys={k for k in keys if k.startswith("score_")} | {"metadata"})
+        metadata = json.loads(str(arrays["metadata"])) if "metadata" in arrays else {}
+    except json.JSONDecodeError as exc:
+        raise ChairsGenError(f"{path}: its metadata is not JSON ({exc})") from None
+    params = BodyParams.from_npz_arrays(arrays, path, extra_keys={f"score_{k}" for k in scores} | {"metadata"})
     return params, scores, metadata
 
 

@@ -10,9 +10,7 @@ Rotations are (..., 3, 3) matrices; conversions to axis-angle and 6D go through
 from __future__ import annotations
 
 import os
-import zipfile
 from dataclasses import dataclass, fields
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -21,7 +19,7 @@ from chairs_gen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_a
 
 from chairs_gen.body.skeleton import NUM_BODY_JOINTS, NUM_HAND_JOINTS
 from chairs_gen.errors import ChairsGenError
-from chairs_gen.files import save_npz
+from chairs_gen.files import load_npz, save_npz
 
 NUM_BETAS = 10
 # keys other tools write beside the parameters; read and ignored
@@ -159,15 +157,14 @@ class BodyParams:
     def load(path: str | os.PathLike, extra_keys: set[str] = frozenset()) -> "BodyParams":
         """Read standard SMPL-X or AMASS-style `.npz`; unknown keys are an error (`extra_keys` are
         allowed, e.g. the scores of a samples file)."""
-        path = Path(path)
-        if not path.is_file():
-            raise BodyParamsError(f"{path}: no such file")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files if k not in IGNORED_KEYS}
-        except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-            raise BodyParamsError(f"{path}: not a readable .npz without pickled objects ({exc})") from None
-        unknown = set(arrays) - PARAM_KEYS - AMASS_KEYS - set(extra_keys)
+        return BodyParams.from_npz_arrays(load_npz(path, BodyParamsError), path, extra_keys)
+
+    @staticmethod
+    def from_npz_arrays(arrays: dict[str, np.ndarray], path: str | os.PathLike,
+                        extra_keys: set[str] = frozenset()) -> "BodyParams":
+        """`load` of arrays already read from `path` (named in the errors)."""
+        arrays = {k: v for k, v in arrays.items() if k not in IGNORED_KEYS and k not in extra_keys}
+        unknown = set(arrays) - PARAM_KEYS - AMASS_KEYS
         if unknown:
             raise BodyParamsError(f"{path}: unknown keys {', '.join(sorted(unknown))}; expected SMPL-X keys "
                                   f"{', '.join(sorted(PARAM_KEYS))}")
