@@ -519,22 +519,13 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                              "the default: as plausible, and as varied as the data)")
 
 
-def _temperature(text: str) -> float:
-    from chairs_gen.models.diffusion import DiffusionError, check_temperature
-
-    try:
-        return check_temperature(float(text))
-    except (ValueError, DiffusionError):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}") from None
-
-
 def _temperature_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--temperature", type=_temperature,
+    parser.add_argument("--temperature", type=_positive_float,
                         help="scale of the sampler's noise on the body's rotations and shape, and on its translation "
                              "unless --translation-temperature or the model says otherwise (below 1: nearer the "
                              "data, less spread; default: the model's own, in its config's [model.sampling]; 1 if "
                              "it names none)")
-    parser.add_argument("--translation-temperature", type=_temperature,
+    parser.add_argument("--translation-temperature", type=_positive_float,
                         help="scale of the sampler's noise on the body's translation alone (default: the model's; "
                              "where it names none, the temperature: --temperature, else the model's)")
 
@@ -586,7 +577,7 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--rrd", required=True, help="output recording (.rrd)")
     view.add_argument("--sweep", metavar="JOINT", help="move this joint through its range over a timeline")
     view.add_argument("--steps", type=_positive_int, default=30, help="sweep steps (default 30)")
-    view.set_defaults(func=cmd_objects_view)
+    view.set_defaults(func=cmd_objects_view, file_outputs=("rrd",))
 
     body = commands.add_parser("body", help="body models: build the open body, inspect, view",
                                description="SMPL-X-structured body models (the open anny-derived body, or SMPL-X files).")
@@ -607,7 +598,7 @@ def build_parser() -> argparse.ArgumentParser:
     bview.add_argument("--rrd", required=True, help="output recording (.rrd)")
     _body_argument(bview)
     bview.add_argument("--spacing", type=_finite_float, default=1.0, help="metres between bodies along +Y (0: overlaid)")
-    bview.set_defaults(func=cmd_body_view)
+    bview.set_defaults(func=cmd_body_view, file_outputs=("rrd",))
 
     data = commands.add_parser("data", help="datasets: synthesise, prepare real releases, inspect",
                                description="Prepared interaction datasets.")
@@ -663,7 +654,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--n", type=_positive_int, default=4, help="samples per object and state")
     demo.add_argument("--seed", type=int, default=0)
     _quiet_argument(demo)
-    demo.set_defaults(func=cmd_demo)
+    demo.set_defaults(func=cmd_demo, file_outputs=("rrd",))
     sample = commands.add_parser("sample", help="sample human poses for an object and its articulation state",
                                  description="Sample SMPL-X bodies interacting with an object: diffusion model "
                                              "(+ classifier-free and physics guidance), plausibility filter "
@@ -715,7 +706,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--overlay", action="store_true", help="overlay the bodies on one object (default: a grid)")
     sample.add_argument("--spawn", action="store_true", help="open the viewer when one can start")
     _quiet_argument(sample)
-    sample.set_defaults(func=cmd_sample, file_outputs=("out",))
+    sample.set_defaults(func=cmd_sample, file_outputs=("out", "rrd"))
     view = commands.add_parser("view", help="log saved samples to a rerun recording",
                                description="Log a samples .npz (from `chairs-gen sample`) to a rerun recording.")
     view.add_argument("samples", help="samples .npz")
@@ -724,7 +715,7 @@ def build_parser() -> argparse.ArgumentParser:
     _body_argument(view)
     view.add_argument("--overlay", action="store_true")
     view.add_argument("--spawn", action="store_true")
-    view.set_defaults(func=cmd_view)
+    view.set_defaults(func=cmd_view, file_outputs=("rrd",))
     dview = dsub.add_parser("view", help="log a prepared dataset's ground-truth interactions to rerun",
                             description="Log one object's ground-truth interactions (the object at each sample's "
                                         "articulation state + the body) to a rerun recording.")
@@ -734,7 +725,7 @@ def build_parser() -> argparse.ArgumentParser:
     dview.add_argument("--n", type=_positive_int, default=16, help="interactions to show")
     dview.add_argument("--rrd", required=True)
     _body_argument(dview)
-    dview.set_defaults(func=cmd_data_view)
+    dview.set_defaults(func=cmd_data_view, file_outputs=("rrd",))
     evaluate = commands.add_parser("evaluate", help="measure a diffusion model or an interaction prior on a prepared split",
                                    description="A diffusion checkpoint: sample it on every object of a split and "
                                                "report penetration, contact, plausible rate, diversity (APD), "
@@ -756,7 +747,7 @@ def build_parser() -> argparse.ArgumentParser:
                                "pass the plausibility criterion, and the AUROC without them (minutes)")
     evaluate.add_argument("--json", help="write every number (per object and overall) to this JSON file")
     _quiet_argument(evaluate)
-    evaluate.set_defaults(func=cmd_evaluate)
+    evaluate.set_defaults(func=cmd_evaluate, file_outputs=("json",))
     comp = commands.add_parser("compare", help="compare runs on the same objects, seeds and sample counts",
                                description="Evaluate several checkpoints on the same data and write report.md "
                                            "(one table, best values marked), PNG plots and one .rrd.")
@@ -806,24 +797,15 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"warning: {message}", file=sys.stderr)
 
 
-# options naming an output file wherever they appear (a `--json` that is a flag is a bool, not a path)
-FILE_OUTPUTS = ("rrd", "json")
-
-
 def _check_outputs(args) -> None:
-    """Fail before any work where an output cannot be written: a file where a folder goes, or the reverse."""
-    from pathlib import Path
+    """Fail before any work where an output cannot be written: the options each command names in
+    `file_outputs` and `folder_outputs` (its `set_defaults`)."""
+    from chairs_gen.files import check_output_file, check_output_folder
 
-    from chairs_gen.files import check_output_file
-
-    for name in FILE_OUTPUTS + tuple(getattr(args, "file_outputs", ())):
-        value = getattr(args, name, None)
-        if isinstance(value, str):
-            check_output_file(value)
+    for name in getattr(args, "file_outputs", ()):
+        check_output_file(getattr(args, name))
     for name in getattr(args, "folder_outputs", ()):
-        value = getattr(args, name, None)
-        if isinstance(value, str) and Path(value).exists() and not Path(value).is_dir():
-            raise ChairsGenError(f"{value}: is a file; --{name} names a folder")
+        check_output_folder(getattr(args, name))
 
 
 def main(argv: list[str] | None = None) -> int:

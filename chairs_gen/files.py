@@ -43,6 +43,12 @@ def check_output_file(path: str | os.PathLike | None) -> None:
             break
 
 
+def check_output_folder(path: str | os.PathLike | None) -> None:
+    """Fail before any work where `path` (None: none asked for) is a file, not a folder."""
+    if path is not None and Path(path).exists() and not Path(path).is_dir():
+        raise ChairsGenError(f"{path}: is a file; a folder goes here")
+
+
 def _read_umask() -> int:
     mask = os.umask(0)  # the only way to read it is to set it: done once, at import, before any thread runs
     os.umask(mask)
@@ -75,6 +81,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 def atomic_directory(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary directory next to `path`; it replaces `path` only if the block succeeds."""
     path = Path(path)
+    check_output_folder(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:

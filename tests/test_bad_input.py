@@ -170,7 +170,7 @@ def test_outputs_that_cannot_be_written_fail_before_any_work(tmp_path, capsys):
              (["sample", "--object", "nope", "--out", str(file / "s.npz")], "is a file, not a folder"),
              (["view", "nope.npz", "--rrd", str(folder)], "is a folder; give a file name"),
              (["objects", "view", "nope", "--rrd", str(folder)], "is a folder; give a file name"),
-             (["objects", "generate", "--out", str(file), "--n", "1"], "is a file; --out names a folder"),
+             (["objects", "generate", "--out", str(file), "--n", "1"], "is a file; a folder goes here"),
              (["evaluate", "--checkpoint", "nope", "--data", "nope", "--json", str(folder)], "is a folder")]
     for command, message in cases:
         assert main(command) == 2, command
