@@ -33,14 +33,13 @@ def choose(joints, scores, count: int, truth) -> dict[str, list[int]]:
     """Each of `CHOICES`' `count` indices into one draw's candidates (joints (K, 22, 3))."""
     import numpy as np
 
-    from chairs_gen.sampling import SampleSettings, covering_selection, drop_reasons, dropped_mask, ranking_key
+    from chairs_gen.sampling import SampleSettings, covering_selection, drop_reasons, dropped_mask, kept_candidates
 
     dropped = dropped_mask(drop_reasons(scores, SampleSettings()), len(joints))
     passed = [i for i in range(len(joints)) if not dropped[i]]
-    ranked = [int(i) for i in np.argsort(ranking_key(scores), kind="stable") if not dropped[i]]
-    return {CHOICES[0]: ranked[:count],
-            CHOICES[1]: covering_selection(joints, count, choices=ranked) if ranked else [],
-            CHOICES[2]: covering_selection(joints, count),
+    return {CHOICES[0]: kept_candidates(joints, scores, dropped, count, "best"),
+            CHOICES[1]: kept_candidates(joints, scores, dropped, count, "diverse"),
+            CHOICES[2]: kept_candidates(joints, scores, np.zeros(len(joints), dtype=bool), count, "diverse"),
             CHOICES[3]: covering_selection(joints, count, choices=passed, targets=truth) if passed else [],
             CHOICES[4]: covering_selection(joints, count, targets=truth)}
 

@@ -239,6 +239,19 @@ def covering_selection(joints: torch.Tensor, n: int, choices: list[int] | None =
     return [choices[i] for i in chosen]
 
 
+def kept_candidates(joints: torch.Tensor, scores: dict[str, np.ndarray], dropped: np.ndarray, n: int,
+                    selection: str) -> list[int]:
+    """Which `n` of the candidates (joints (K, 22, 3), their scores) the filter keeps, of those not
+    `dropped`, in ranked order (`ranking_key`): "best", the n best; "diverse", the n that
+    `covering_selection` picks to stand for every candidate, the dropped ones included: the kept
+    poses then follow the model's distribution rather than the part of it the filter favours
+    (measured better in coverage, precision and prior score than covering the passed alone)."""
+    ranked = [int(i) for i in np.argsort(ranking_key(scores), kind="stable") if not dropped[i]]
+    if selection == "diverse" and len(ranked) > n:
+        return covering_selection(joints, n, choices=ranked)
+    return ranked[:n]
+
+
 def sampler_and_guidance(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor,
                          settings: SampleSettings):
     """The sampler and the physics guidance (None without) that `settings`, resolved against the
@@ -320,17 +333,11 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     drawn = params.batch_size
     reasons = drop_reasons(scores, settings) if settings.filter else {}
     dropped = dropped_mask(reasons, drawn)
-    ranked = np.argsort(ranking_key(scores), kind="stable")
-    order = [int(i) for i in ranked if not dropped[i]]
-    if settings.selection == "diverse" and len(order) > settings.n:
-        # stand for everything drawn, dropped candidates included, with only those that passed: the
-        # kept poses then follow the model's distribution rather than the part of it the filter
-        # favours (measured better in coverage, precision and prior score than covering the passed)
-        order = covering_selection(drawn_all.joints[:, :BODY_JOINTS], settings.n, choices=order)
-    order = order[: settings.n]
+    joints = drawn_all.joints[:, :BODY_JOINTS]
+    order = kept_candidates(joints, scores, dropped, settings.n, settings.selection)
     fallback = not order  # nothing passed: keep the best anyway, and say so
     if fallback:
-        order = list(ranked[: settings.n])
+        order = kept_candidates(joints, scores, np.zeros(drawn, dtype=bool), settings.n, "best")
     report = {"drawn": drawn, "rounds": len(rounds), "passed": int((~dropped).sum()), "kept": len(order),
               "fallback": fallback, "dropped": {name: int(mask.sum()) for name, mask in reasons.items()},
               "interactions": [model.interactions[int(drawn_all.interaction_index[i])] for i in order]}
