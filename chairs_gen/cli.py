@@ -445,18 +445,19 @@ def _toml_value(text: str):
         return text  # a bare string
 
 
-def _positive_int(text: str) -> int:
+def _int_at_least(text: str, low: int, words: str) -> int:
     value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {value}")
+    if value < low:
+        raise argparse.ArgumentTypeError(f"must be {words}, got {value}")
     return value
+
+
+def _positive_int(text: str) -> int:
+    return _int_at_least(text, 1, "positive")
 
 
 def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
-    return value
+    return _int_at_least(text, 0, "0 or more")
 
 
 def _finite_float(text: str, low: float = -math.inf, low_included: bool = True) -> float:
