@@ -236,7 +236,9 @@ def cmd_sample(args) -> int:
     report = samples.report
     dropped = ", ".join(f"{k} {v}" for k, v in report["dropped"].items()) or "none"
     rounds = f" in {report['rounds']} rounds" if report["rounds"] > 1 else ""
-    print(f"drew {report['drawn']}{rounds}, dropped {report['drawn'] - report['passed']} ({dropped}), kept {report['kept']}")
+    centred = f" ({report['centred']} of them cluster centres)" if "centred" in report else ""
+    print(f"drew {report['drawn']}{rounds}, dropped {report['drawn'] - report['passed']} ({dropped}), "
+          f"kept {report['kept']}{centred}")
     if args.interaction is None and set(report["interactions"]) != {"none"}:
         kinds = collections.Counter(report["interactions"])
         print("kept interactions: " + ", ".join(f"{name} {count}" for name, count in kinds.most_common()))
@@ -517,7 +519,9 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
     parser.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
                         help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
                              "together stand closest (mean joint distance) to every candidate drawn (k-medoids; "
-                             "the default: as plausible, and as varied as the data)")
+                             "the default: as plausible, and as varied as the data); 'centres': each of the diverse "
+                             "--n replaced by the mean body of the candidates nearest it, moved out of the object, "
+                             "where that passes the filter")
 
 
 def _temperature_arguments(parser: argparse.ArgumentParser) -> None:

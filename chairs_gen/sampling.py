@@ -32,7 +32,7 @@ from chairs_gen.interaction.measures import score_interactions
 from chairs_gen.objects.articulated import ArticulatedObject
 
 SAMPLERS = ("ddim", "ddpm")
-SELECTIONS = ("best", "diverse")
+SELECTIONS = ("best", "diverse", "centres")
 # the scores of a sample and what "over the threshold" means for each
 SCORE_KEYS = ("penetration_depth", "body_penetration_max", "contact_value", "non_collision", "contact", "prior_score")
 
@@ -70,7 +70,9 @@ class SampleSettings:
     max_prior_score: float | None = None  # ||mu|| of the prior; None: ranked by, never dropped for
     # which of the candidates that pass the filter are kept: "best": the n best ranked; "diverse":
     # the n of those that pass that best cover every candidate drawn (`covering_selection`): as
-    # plausible, and as varied as the data (APD 1.01x; "best" 0.81x, the poses the ranking favours)
+    # plausible, and as varied as the data (APD 1.01x; "best" 0.81x, the poses the ranking favours);
+    # "centres": each of the diverse n replaced by the mean body of the candidates nearest it, where
+    # that mean passes the filter (`centre_bodies`)
     selection: str = "diverse"
     refine: bool = False
     seed: int = 0
@@ -247,9 +249,44 @@ def kept_candidates(joints: torch.Tensor, scores: dict[str, np.ndarray], dropped
     poses then follow the model's distribution rather than the part of it the filter favours
     (measured better in coverage, precision and prior score than covering the passed alone)."""
     ranked = [int(i) for i in np.argsort(ranking_key(scores), kind="stable") if not dropped[i]]
-    if selection == "diverse" and len(ranked) > n:
+    if selection in ("diverse", "centres") and len(ranked) > n:
         return covering_selection(joints, n, choices=ranked)
     return ranked[:n]
+
+
+def cluster_weights(joints: torch.Tensor, medoids: list[int]) -> torch.Tensor:
+    """(C, K) weights over the K candidates (joints (K, 22, 3)) for each of the C `medoids`: even
+    over the candidates whose nearest medoid (MPJPE) it is, so each row averages its cluster."""
+    nearest = pairwise_mpjpe(joints, joints[medoids]).argmin(1)  # (K,)
+    members = (nearest[None] == torch.arange(len(medoids), device=joints.device)[:, None]).float()
+    members[torch.arange(len(medoids)), medoids] = 1.0  # a medoid is in its own cluster, even when tied
+    return members / members.sum(1, keepdim=True)
+
+
+def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: torch.Tensor, medoids: list[int],
+                  body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, settings: SampleSettings,
+                  prior=None) -> tuple[BodyParams, dict[str, np.ndarray], np.ndarray]:
+    """The "centres" selection: each medoid (indices into the K candidates `params`, their `scores`
+    and `joints` (K, 22, 3)) replaced by its cluster's mean body (`cluster_weights`,
+    `BodyParams.weighted_mean`) where that passes the filter's thresholds, if need be after
+    penetration removal (averaging bodies that touch a seat can sink the mean into it, or lift it
+    off); elsewhere the medoid stays. A centre stands for its cluster better than any one member:
+    the n centres cover the data more closely than the n medoids (docs/results.md, 2026-12-18
+    17:02). Returns the C bodies, their scores and (C,) True where a centre replaced its medoid."""
+    from chairs_gen.interaction.removal import RemovalConfig, remove_penetration
+
+    count = len(medoids)
+    centres = params.weighted_mean(cluster_weights(joints, medoids))
+    failing = torch.as_tensor(dropped_mask(drop_reasons(score_samples(body, centres, obj, state), settings), count))
+    if failing.any():  # 50 steps: as many centres pass as after the default 200, at a quarter of the time
+        centres = centres.with_rows(failing, remove_penetration(centres[failing], body, obj, state,
+                                                                RemovalConfig(steps=50)))
+    centre_scores = score_samples(body, centres, obj, state, prior)
+    centred = ~dropped_mask(drop_reasons(centre_scores, settings), count)
+    mask = torch.as_tensor(centred)
+    chosen = params[torch.as_tensor(medoids)].with_rows(mask, centres[mask])
+    scores = {k: np.where(centred, centre_scores[k], v[medoids]) for k, v in scores.items()}
+    return chosen, scores, centred
 
 
 def sampler_and_guidance(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor,
@@ -342,8 +379,14 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
               "fallback": fallback, "dropped": {name: int(mask.sum()) for name, mask in reasons.items()},
               "interactions": [model.interactions[int(drawn_all.interaction_index[i])] for i in order]}
     keep = torch.as_tensor(order, dtype=torch.long)
-    params = params.map(lambda t: t[keep])
-    scores = {k: v[order] for k, v in scores.items()}
+    if settings.selection == "centres" and settings.filter and not fallback:
+        if progress:
+            progress(f"averaging each of the {len(order)} kept samples' clusters")
+        params, scores, centred = centre_bodies(params, scores, joints, order, body, obj, state, settings, prior)
+        report["centred"] = int(centred.sum())
+    else:
+        params = params.map(lambda t: t[keep])
+        scores = {k: v[order] for k, v in scores.items()}
     if settings.refine and len(order):
         if progress:
             progress("refining (penetration removal)")

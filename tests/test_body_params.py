@@ -102,3 +102,32 @@ def test_decode_accepts_any_network_output():
     r = p.body_pose
     torch.testing.assert_close(r @ r.transpose(-1, -2), torch.eye(3).expand_as(r), atol=1e-5, rtol=0)
     assert torch.allclose(torch.linalg.det(r), torch.ones(()), atol=1e-5)
+
+
+def test_weighted_mean_of_bodies():
+    params = random_params(batch=3, seed=4)
+    # one-hot rows: the bodies themselves, in the rows' order
+    picked = params.weighted_mean(torch.eye(3)[[2, 0]])
+    for name in ("transl", "global_orient", "body_pose", "right_hand_pose", "betas"):
+        torch.testing.assert_close(getattr(picked, name), getattr(params, name)[[2, 0]], atol=1e-5, rtol=0)
+    # two bodies turned by +a and -a about one axis at every joint, shifted by +d and -d: their
+    # even mean is the body between them
+    middle = random_params(batch=1, seed=5)
+    turn = torch.tensor(axis_rotation([0.3, -0.2, 0.9], 0.4), dtype=torch.float32)
+    shift = torch.tensor([[0.1, -0.2, 0.05]])
+    pair = BodyParams.cat([BodyParams(middle.transl + shift, middle.global_orient @ turn, middle.body_pose @ turn,
+                                      middle.left_hand_pose @ turn, middle.right_hand_pose @ turn, middle.betas + 1),
+                           BodyParams(middle.transl - shift, middle.global_orient @ turn.T, middle.body_pose @ turn.T,
+                                      middle.left_hand_pose @ turn.T, middle.right_hand_pose @ turn.T, middle.betas - 1)])
+    mean = pair.weighted_mean(torch.tensor([[0.5, 0.5]]))
+    for name in ("transl", "global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "betas"):
+        torch.testing.assert_close(getattr(mean, name), getattr(middle, name), atol=1e-5, rtol=0)
+
+
+def test_with_rows_replaces_the_masked_bodies_in_order():
+    params, other = random_params(batch=4, seed=6), random_params(batch=2, seed=7)
+    mixed = params.with_rows(torch.tensor([False, True, False, True]), other)
+    for name in ("transl", "body_pose", "betas"):
+        torch.testing.assert_close(getattr(mixed, name)[[0, 2]], getattr(params, name)[[0, 2]])
+        torch.testing.assert_close(getattr(mixed, name)[[1, 3]], getattr(other, name))
+    assert torch.equal(params.with_rows(torch.zeros(4, dtype=torch.bool), other[:0]).transl, params.transl)

@@ -101,14 +101,61 @@ def test_covering_selection_picks_medoids_not_outliers():
     assert covering_selection(candidates, 1) in ([1], [2])  # 0.5 and 1 m tie covering the candidates themselves
 
 
+def test_cluster_weights_average_each_medoids_nearest_candidates():
+    from chairs_gen.sampling import cluster_weights
+
+    # poses at x = 0, 0.1, 0.2 (around the medoid at 0.1) and 1.0, 1.3 (around the medoid at 1.0)
+    poses = _poses_at([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [1.0, 0, 0], [1.3, 0, 0]])
+    weights = cluster_weights(poses, [3, 1])
+    expected = torch.tensor([[0, 0, 0, 0.5, 0.5], [1 / 3, 1 / 3, 1 / 3, 0, 0]])
+    torch.testing.assert_close(weights, expected)
+    # the weighted mean of the joints is the cluster's centre: x = 1.15 and x = 0.1
+    centres = torch.einsum("ck,kjd->cjd", weights, poses)
+    torch.testing.assert_close(centres, _poses_at([[1.15, 0, 0], [0.1, 0, 0]]))
+    # two medoids at the same pose: each keeps at least itself
+    twins = cluster_weights(_poses_at([[0, 0, 0], [0, 0, 0], [1, 0, 0]]), [0, 1])
+    assert twins[1, 1] > 0 and torch.allclose(twins.sum(1), torch.ones(2))
+
+
+def test_centres_replace_medoids_by_cluster_means_that_pass(trained, open_body):
+    from chairs_gen.data.prepared import PreparedDataset
+    from chairs_gen.sampling import SampleSettings, load_checkpoint_for_sampling, sample_interactions
+
+    data, checkpoint = trained
+    model, num_points, _ = load_checkpoint_for_sampling(checkpoint)
+    obj = PreparedDataset(data, "train", num_points=num_points).object("office_chair_0_002")
+    state = obj.state({})
+    thresholds = {"max_penetration": 0.1, "max_body_penetration": 0.1, "max_contact": 0.1}
+
+    def draw(selection):
+        settings = SampleSettings(n=4, oversample=4, max_rounds=1, seed=3, selection=selection, **thresholds)
+        return sample_interactions(model, open_body, obj, state, settings, num_points=num_points)
+
+    diverse, centres = draw("diverse"), draw("centres")
+    assert centres.report["kept"] == diverse.report["kept"] == 4 and 0 <= centres.report["centred"] <= 4
+    assert "centred" not in diverse.report
+    # the same candidates and medoids: where no centre passed, the medoid is kept as it was; where
+    # one did, the body is new (the mean of its cluster, unless the medoid was alone in it), and
+    # every kept body passes
+    moved = (centres.params.transl - diverse.params.transl).norm(dim=-1) > 1e-6
+    assert 1 <= int(moved.sum()) <= centres.report["centred"]
+    for name, limit in zip(("penetration_depth", "body_penetration_max", "contact_value"), thresholds.values()):
+        assert (centres.scores[name] <= limit).all()
+    unmoved = ~moved.numpy()
+    np.testing.assert_allclose(centres.scores["penetration_depth"][unmoved], diverse.scores["penetration_depth"][unmoved],
+                               rtol=1e-5)
+
+
 def test_diverse_selection_keeps_passing_candidates_other_than_the_best(trained, tmp_path):
     data, checkpoint = trained
     args = ["sample", "--object", f"{data}:office_chair_0_002", "--checkpoint", str(checkpoint), "--n", "4",
             "--oversample", "4", "--max-penetration", "0.2", "--max-contact", "0.2", "--no-guidance", "--seed", "3",
             "--quiet"]
-    for selection in ("best", "diverse"):
+    for selection in ("best", "diverse", "centres"):
         result = run_cli(*args, "--selection", selection, "--out", str(tmp_path / f"{selection}.npz"))
         assert result.returncode == 0, result.stderr
+    centred = load_samples(tmp_path / "centres.npz")[2]["report"]["centred"]
+    assert f"kept 4 ({centred} of them cluster centres)" in result.stdout
     best, _, best_meta = load_samples(tmp_path / "best.npz")
     diverse, diverse_scores, meta = load_samples(tmp_path / "diverse.npz")
     assert meta["settings"]["selection"] == "diverse" and meta["report"]["kept"] == diverse.batch_size == 4

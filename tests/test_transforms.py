@@ -50,3 +50,24 @@ def test_matrix_to_axis_angle_is_the_minimal_representation():
     aa = torch.tensor([[-1.9, 0.1, 0.05], [-2.5, 0.0, 0.0], [1.7, 0.2, 0.0], [0.0, 3.0, 0.0]], dtype=torch.float64)
     back = matrix_to_axis_angle(axis_angle_to_matrix(aa))
     torch.testing.assert_close(back, aa, atol=1e-9, rtol=0)
+
+
+def test_nearest_rotation_is_the_chordal_mean_of_rotations():
+    from chairs_gen.geometry.rotations import nearest_rotation
+
+    base = random_rigid(3, seed=2)[:, :3, :3].clone()
+    torch.testing.assert_close(nearest_rotation(base), base, atol=1e-9, rtol=0)  # a rotation is its own nearest
+    # the mean of base @ Rx(+a) and base @ Rx(-a) is base, by symmetry, for any a below pi / 2
+    for angle in (0.3, 1.2):
+        turn = torch.tensor(axis_rotation([1, 0, 0], angle))
+        pair_sum = base @ turn + base @ turn.T
+        torch.testing.assert_close(nearest_rotation(pair_sum), base, atol=1e-9, rtol=0)
+    # a reflection and a noisy matrix come back as proper rotations
+    noisy = base + 0.05 * torch.randn(3, 3, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    reflected = base * torch.tensor([1.0, 1.0, -1.0], dtype=torch.float64)
+    for matrix in (noisy, reflected):
+        rotation = nearest_rotation(matrix)
+        torch.testing.assert_close(rotation @ rotation.transpose(-1, -2), torch.eye(3, dtype=torch.float64).expand(3, 3, 3),
+                                   atol=1e-9, rtol=0)
+        torch.testing.assert_close(torch.det(rotation), torch.ones(3, dtype=torch.float64), atol=1e-9, rtol=0)
+    assert (nearest_rotation(noisy) - base).norm(dim=(-1, -2)).max() < 0.1

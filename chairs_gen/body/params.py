@@ -15,7 +15,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-from chairs_gen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from chairs_gen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, nearest_rotation
 
 from chairs_gen.body.skeleton import NUM_BODY_JOINTS, NUM_HAND_JOINTS
 from chairs_gen.errors import ChairsGenError
@@ -134,6 +134,23 @@ class BodyParams:
     @staticmethod
     def cat(items: list["BodyParams"]) -> "BodyParams":
         return BodyParams(*(torch.cat([getattr(p, f.name) for p in items]) for f in fields(BodyParams)))
+
+    def with_rows(self, mask: torch.Tensor, rows: "BodyParams") -> "BodyParams":
+        """These bodies with those where `mask` (B,) is True replaced, in order, by `rows`."""
+        def put(mine: torch.Tensor, theirs: torch.Tensor) -> torch.Tensor:
+            out = mine.clone()
+            out[mask] = theirs
+            return out
+        return BodyParams(*(put(getattr(self, f.name), getattr(rows, f.name)) for f in fields(self)))
+
+    def weighted_mean(self, weights: torch.Tensor) -> "BodyParams":
+        """C bodies, each the mean of these B under one row of `weights` (C, B), rows summing to 1:
+        translation and shape averaged, each rotation the chordal mean (`nearest_rotation` of the
+        weighted sum of its matrices)."""
+        weights = weights.to(self.transl)
+        mean = self.map(lambda t: torch.einsum("cb,b...->c...", weights, t))
+        return BodyParams(mean.transl, nearest_rotation(mean.global_orient), nearest_rotation(mean.body_pose),
+                          nearest_rotation(mean.left_hand_pose), nearest_rotation(mean.right_hand_pose), mean.betas)
 
     def axis_angle(self) -> dict[str, np.ndarray]:
         """Standard SMPL-X keys, axis-angle, as float32 numpy arrays."""

@@ -30,3 +30,14 @@ def matrix_to_axis_angle(matrix: torch.Tensor) -> torch.Tensor:
     angle = axis_angle.norm(dim=-1, keepdim=True)
     wrapped = axis_angle * (1 - 2 * math.pi / angle.clamp(min=1e-12))
     return torch.where(angle > math.pi, wrapped, axis_angle)
+
+
+def nearest_rotation(matrix: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) -> the rotation nearest each matrix in the Frobenius norm (orthogonal
+    Procrustes: U diag(1, 1, det(U V^T)) V^T of its SVD). Applied to a weighted sum of rotations it
+    gives their chordal L2 mean (Hartley et al. 2013, "Rotation averaging"), which for rotations
+    within a few tens of degrees of each other is close to the geodesic (Karcher) mean."""
+    u, _, vt = torch.linalg.svd(matrix)
+    sign = torch.ones(matrix.shape[:-1], dtype=matrix.dtype, device=matrix.device)
+    sign[..., -1] = torch.det(u @ vt)
+    return u @ torch.diag_embed(sign) @ vt
