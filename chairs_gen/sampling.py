@@ -2,7 +2,8 @@
 diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
 penetration depth, body-side penetration, contact value, interaction prior score), drop those
 over the thresholds (drawing more rounds while fewer than `n` pass), rank the rest and keep `n` of them (by default a
-diverse set: the n that together stand closest to all that was drawn; or the n best ranked); optionally refine the
+diverse set: the n that together stand closest to all that was drawn; or those n replaced by their clusters' mean
+bodies where these pass; or the n best ranked); optionally refine the
 kept ones by penetration removal. Physics guidance is off by default: the filter alone keeps only plausible samples,
 and unguided they stay nearer the data. `load_sampling_models` finds the models (given or shipped) and the body they need.
 Used by `chairs-gen sample`, `chairs-gen demo` and evaluation.
