@@ -245,7 +245,8 @@ def covering_selection(joints: torch.Tensor, n: int, choices: list[int] | None =
 def kept_candidates(joints: torch.Tensor, scores: dict[str, np.ndarray], dropped: np.ndarray, n: int,
                     selection: str) -> list[int]:
     """Which `n` of the candidates (joints (K, 22, 3), their scores) the filter keeps, of those not
-    `dropped`, in ranked order (`ranking_key`): "best", the n best; "diverse", the n that
+    `dropped`, in ranked order (`ranking_key`): "best", the n best; "diverse" (and "centres", whose
+    `centre_bodies` starts from these), the n that
     `covering_selection` picks to stand for every candidate, the dropped ones included: the kept
     poses then follow the model's distribution rather than the part of it the filter favours
     (measured better in coverage, precision and prior score than covering the passed alone)."""
@@ -260,7 +261,7 @@ def cluster_weights(joints: torch.Tensor, medoids: list[int]) -> torch.Tensor:
     over the candidates whose nearest medoid (MPJPE) it is, so each row averages its cluster."""
     nearest = pairwise_mpjpe(joints, joints[medoids]).argmin(1)  # (K,)
     members = (nearest[None] == torch.arange(len(medoids), device=joints.device)[:, None]).float()
-    members[torch.arange(len(medoids)), medoids] = 1.0  # a medoid is in its own cluster, even when tied
+    members[torch.arange(len(medoids), device=joints.device), medoids] = 1.0  # its own cluster's, even when tied
     return members / members.sum(1, keepdim=True)
 
 
@@ -278,11 +279,15 @@ def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: tor
 
     count = len(medoids)
     centres = params.weighted_mean(cluster_weights(joints, medoids))
-    failing = torch.as_tensor(dropped_mask(drop_reasons(score_samples(body, centres, obj, state), settings), count))
-    if failing.any():  # 50 steps: as many centres pass as after the default 200, at a quarter of the time
-        centres = centres.with_rows(failing, remove_penetration(centres[failing], body, obj, state,
-                                                                RemovalConfig(steps=50)))
     centre_scores = score_samples(body, centres, obj, state, prior)
+    failing = dropped_mask(drop_reasons(centre_scores, settings), count)
+    if failing.any():
+        # 50 of remove_penetration's 200 steps, on the failing means alone: enough for 275 of the 381
+        # means of an evaluation to pass (docs/results.md); each body is scored once
+        moved = remove_penetration(centres[torch.as_tensor(failing)], body, obj, state, RemovalConfig(steps=50))
+        centres = centres.with_rows(torch.as_tensor(failing), moved)
+        for key, value in score_samples(body, moved, obj, state, prior).items():
+            centre_scores[key][failing] = value
     centred = ~dropped_mask(drop_reasons(centre_scores, settings), count)
     mask = torch.as_tensor(centred)
     chosen = params[torch.as_tensor(medoids)].with_rows(mask, centres[mask])
