@@ -127,11 +127,11 @@ def cmd_data_synth(args) -> int:
     from chairs_gen.data import RECIPES, synthesize_dataset
 
     recipe = RECIPES[args.recipe]
-    total = args.objects or recipe.objects
+    total = None if args.split else args.objects or recipe.objects  # a split's share is known only once drawn
     with tqdm(total=total, desc=f"{args.recipe} objects", unit="obj", disable=args.quiet) as bar:
         manifest = synthesize_dataset(args.recipe, args.out, load_body_model(args.body), objects=args.objects,
                                       per_object=args.per_object, seed=args.seed, workers=args.workers,
-                                      progress=lambda _: bar.update())
+                                      splits=args.split, progress=lambda _: bar.update())
     _print_counts(args.out, manifest)
     return 0
 
@@ -620,6 +620,9 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--objects", type=_positive_int, help="number of objects (recipe default)")
     synth.add_argument("--per-object", type=_positive_int, help="interactions per object (recipe default)")
     synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--split", action="append", choices=["train", "val", "test"],
+                       help="build only this split's objects (repeatable; default: all): each shard is the one "
+                            "the full build writes, and a later run without --split completes the dataset")
     synth.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
                        help="processes generating object shards in parallel, sharing the torch threads "
                             "(default: min(2, CPUs)); the result is deterministic by seed for a given number "

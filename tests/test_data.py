@@ -72,6 +72,23 @@ def test_parallel_workers_write_the_same_objects(dataset, open_body, tmp_path):
             assert len(data["transl"]) == shard["count"] == 3
 
 
+def test_one_split_alone_writes_the_full_builds_shards(dataset, open_body, tmp_path):
+    full = read_manifest(dataset)
+    last = full["objects"][-1]  # seeded by its place (the last), which a build of its split alone must keep
+    alone = tmp_path / "alone"
+    manifest = synthesize_dataset("chairs-like", alone, open_body, objects=4, per_object=3, seed=1,
+                                  splits=[last["split"]])
+    assert manifest["objects"] == [o for o in full["objects"] if o["split"] == last["split"]]
+    assert sorted(p.name for p in (alone / "objects").iterdir()) == sorted(o["id"] for o in manifest["objects"])
+    assert manifest["counts"] == {s: n if s == last["split"] else 0 for s, n in full["counts"].items()}
+    for shard in manifest["shards"]:
+        with np.load(alone / shard["file"]) as a, np.load(dataset / shard["file"]) as b:
+            for key in ("transl", "body_pose", "joint_values"):
+                np.testing.assert_array_equal(a[key], b[key])
+    with pytest.raises(ChairsGenError, match="no test split"):  # couch-like is all training objects
+        synthesize_dataset("couch-like", tmp_path / "couch", open_body, objects=1, per_object=3, splits=["test"])
+
+
 def test_cli_info_and_bad_input(dataset, tmp_path):
     info = json.loads(run_cli("data", "info", str(dataset), "--json").stdout)
     assert sum(info["counts"].values()) == 12 and sum(info["programs"].values()) == 12

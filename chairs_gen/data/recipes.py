@@ -21,7 +21,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Collection
 
 import numpy as np
 import torch
@@ -155,8 +155,14 @@ def _worker_shard(object_dir: Path, shard: Path, per_object: int, seed: int) -> 
 
 def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel, *, objects: int | None = None,
                        per_object: int | None = None, seed: int = 0, workers: int = 1,
+                       splits: Collection[str] | None = None,
                        progress: Callable[[str], None] | None = None) -> dict:
     """Write (or resume) a prepared synthetic dataset; returns its manifest.
+
+    `splits` (default: all) limits the run to those splits' objects, and the manifest to them: each
+    object's shard is seeded by its place in the whole recipe, so it is the one a full build writes,
+    and a later run without `splits` completes the dataset around it (the test split alone is all
+    `evaluate` reads, a fifth of the chairs-like work).
 
     With `workers` > 1, objects are generated in that many processes that split the torch threads
     between them (one each on 2 cores): the engine's many small tensor ops use a second thread
@@ -175,8 +181,14 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
     out = Path(out)
     start = time.perf_counter()
     pairs = _objects(recipe, count, seed)
+    unknown = sorted(set(splits or ()) - {split for _, split in pairs})
+    if unknown:
+        raise ChairsGenError(f"{recipe.name} has no {', '.join(unknown)} split; its splits: "
+                             f"{', '.join(sorted({split for _, split in pairs}))}")
+    wanted = [index for index, (_, split) in enumerate(pairs) if splits is None or split in splits]
     todo = []  # (object name, object folder, shard, seed) of the shards still to write
-    for index, (obj, _) in enumerate(pairs):
+    for index in wanted:
+        obj = pairs[index][0]
         object_dir = out / "objects" / obj.name
         if not (object_dir / "object.urdf").exists():
             write_object(obj, out / "objects")
@@ -204,7 +216,7 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
                 if progress:
                     progress(futures[future])
     entries, shards = [], []
-    for obj, split in pairs:
+    for obj, split in (pairs[index] for index in wanted):
         shard = out / "shards" / f"{obj.name}.npz"
         with np.load(shard, allow_pickle=False) as data:
             programs, n = sorted(set(data["program"].tolist())), len(data["transl"])
