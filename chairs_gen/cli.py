@@ -518,10 +518,10 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                              "this many rounds in all (1: a single round; default %(default)s)")
     parser.add_argument("--selection", choices=list(SELECTIONS), default=defaults.selection,
                         help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
-                             "together stand closest (mean joint distance) to every candidate drawn (k-medoids; "
-                             "the default: as plausible, and as varied as the data); 'centres': each of the diverse "
+                             "together stand closest (mean joint distance) to every candidate drawn (k-medoids: as "
+                             "plausible, and as varied as the data); 'centres' (the default): each of the diverse "
                              "--n replaced by the mean body of the candidates nearest it, moved out of the object, "
-                             "where that passes the filter")
+                             "where that passes the filter (nearer the data's poses)")
 
 
 def _temperature_arguments(parser: argparse.ArgumentParser) -> None:

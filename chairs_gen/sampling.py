@@ -1,9 +1,9 @@
 """Sampling interactions for one object at one articulation state: draw candidates from the
 diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
 penetration depth, body-side penetration, contact value, interaction prior score), drop those
-over the thresholds (drawing more rounds while fewer than `n` pass), rank the rest and keep `n` of them (by default a
-diverse set: the n that together stand closest to all that was drawn; or those n replaced by their clusters' mean
-bodies where these pass; or the n best ranked); optionally refine the
+over the thresholds (drawing more rounds while fewer than `n` pass), rank the rest and keep `n` of them (by default
+the n that together stand closest to all that was drawn, each replaced by its cluster's mean body where that passes;
+or those n as drawn, the diverse set; or the n best ranked); optionally refine the
 kept ones by penetration removal. Physics guidance is off by default: the filter alone keeps only plausible samples,
 and unguided they stay nearer the data. `load_sampling_models` finds the models (given or shipped) and the body they need.
 Used by `chairs-gen sample`, `chairs-gen demo` and evaluation.
@@ -72,9 +72,10 @@ class SampleSettings:
     # which of the candidates that pass the filter are kept: "best": the n best ranked; "diverse":
     # the n of those that pass that best cover every candidate drawn (`covering_selection`): as
     # plausible, and as varied as the data (APD 1.01x; "best" 0.81x, the poses the ranking favours);
-    # "centres": each of the diverse n replaced by the mean body of the candidates nearest it, where
-    # that mean passes the filter (`centre_bodies`)
-    selection: str = "diverse"
+    # "centres" (the default): each of the diverse n replaced by the mean body of the candidates
+    # nearest it, where that mean passes the filter (`centre_bodies`): nearer the data's poses
+    # than the diverse n in three paired measurements (docs/results.md, 2026-12-18)
+    selection: str = "centres"
     refine: bool = False
     seed: int = 0
     trajectory: bool = False
