@@ -22,8 +22,8 @@ still gain; with the oracle of those that pass near it, the candidates (the mode
 Then, per interaction program of the ground truth (the program that made each test pose): the mean
 distance (MPJPE) from its poses to the nearest kept by the default (centres) and to the nearest of
 all the candidates that pass (the pool), and the worst-covered (object, program) pairs: a program
-the pool itself misses is one the model does not draw, which no selection can mend (a centre is a new body, so it can come nearer
-than any candidate).
+the pool itself misses is one the model does not draw, which no selection can mend (a centre is a
+new body, so it can come nearer than any candidate).
 """
 
 from __future__ import annotations
@@ -73,8 +73,7 @@ def main() -> None:
 
     from chairs_gen.data.prepared import PreparedDataset
     from chairs_gen.eval.evaluate import ground_truth_by_object, object_draws
-    from chairs_gen.eval.metrics import BODY_JOINTS, apd, coverage, precision
-    from chairs_gen.eval.metrics import pairwise_mpjpe
+    from chairs_gen.eval.metrics import BODY_JOINTS, apd, coverage, pairwise_mpjpe, precision
     from chairs_gen.sampling import (SampleSettings, centre_bodies, drop_reasons, dropped_mask, load_sampling_models,
                                      sample_interactions)
 
@@ -99,11 +98,13 @@ def main() -> None:
             kept[object_id][name].append(joints[indices])
         pool[object_id].append(joints[torch.as_tensor(~dropped)])
         medoids = chosen[CHOICES[1]]
+        centre_joints = joints[medoids]  # empty when nothing passed, as the other choices' are
         if medoids:
             centres, _, _ = centre_bodies(candidates.params, candidates.scores, joints, medoids, models.body,
                                           dataset.object(object_id), gt["states"][pick], filter_settings, models.prior)
             with torch.no_grad():
-                kept[object_id][CENTRES].append(models.body(centres).joints[:, :BODY_JOINTS])
+                centre_joints = models.body(centres).joints[:, :BODY_JOINTS]
+        kept[object_id][CENTRES].append(centre_joints)
 
     print(f"{args.data} {args.split}: {len(truth)} objects, n = {args.n}, {args.oversample:g} candidates per kept "
           f"sample (one round), seed {args.seed}; means over objects weighted by samples kept")
@@ -138,9 +139,11 @@ def main() -> None:
             totals[0] += int(rows.sum())
             totals[1] += float(to_kept[rows].sum())
             totals[2] += float(to_pool[rows].sum())
-            pairs.append((float(to_kept[rows].mean()), float(to_pool[rows].mean()), int(rows.sum()), object_id, program))
+            pairs.append((float(to_kept[rows].mean()), float(to_pool[rows].mean()), int(rows.sum()), object_id,
+                          program))
     summed = sum(totals[1] for totals in by_program.values())
-    print("\n| program | test poses | to the nearest kept (centres) cm | to the nearest that passes cm | share of the coverage sum |")
+    print("\n| program | test poses | to the nearest kept (centres) cm | to the nearest that passes cm "
+          "| share of the coverage sum |")
     print("|---|---|---|---|---|")
     for program, (count, to_kept_sum, to_pool_sum) in sorted(by_program.items(), key=lambda item: -item[1][1]):
         print(f"| {program} | {count} | {100 * to_kept_sum / count:.1f} | {100 * to_pool_sum / count:.1f} | "
@@ -148,7 +151,8 @@ def main() -> None:
     print("\nworst covered (object, program) with 5 or more test poses:")
     print("| object | program | test poses | to the nearest kept cm | to the nearest that passes cm |")
     print("|---|---|---|---|---|")
-    for to_kept_mean, to_pool_mean, count, object_id, program in [p for p in sorted(pairs, reverse=True) if p[2] >= 5][:8]:
+    worst = [pair for pair in sorted(pairs, reverse=True) if pair[2] >= 5][:8]
+    for to_kept_mean, to_pool_mean, count, object_id, program in worst:
         print(f"| {object_id} | {program} | {count} | {100 * to_kept_mean:.1f} | {100 * to_pool_mean:.1f} |")
 
 

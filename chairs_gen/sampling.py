@@ -74,7 +74,7 @@ class SampleSettings:
     # plausible, and as varied as the data (APD 1.01x; "best" 0.81x, the poses the ranking favours);
     # "centres" (the default): each of the diverse n replaced by the mean body of the candidates
     # nearest it, where that mean passes the filter (`centre_bodies`): nearer the data's poses
-    # than the diverse n in three paired measurements (docs/results.md, 2026-12-18)
+    # than the diverse n in five paired measurements (docs/results.md, 2026-12-18)
     selection: str = "centres"
     refine: bool = False
     seed: int = 0

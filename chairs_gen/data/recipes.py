@@ -181,10 +181,11 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
     out = Path(out)
     start = time.perf_counter()
     pairs = _objects(recipe, count, seed)
-    unknown = sorted(set(splits or ()) - {split for _, split in pairs})
+    present = {split for _, split in pairs}
+    unknown = sorted(set(splits or ()) - present)
     if unknown:
-        raise ChairsGenError(f"{recipe.name} has no {', '.join(unknown)} split; its splits: "
-                             f"{', '.join(sorted({split for _, split in pairs}))}")
+        raise ChairsGenError(f"{recipe.name} has no {', '.join(unknown)} split; "
+                             f"its splits: {', '.join(sorted(present))}")
     wanted = [index for index, (_, split) in enumerate(pairs) if splits is None or split in splits]
     todo = []  # (object name, object folder, shard, seed) of the shards still to write
     for index in wanted:
