@@ -423,7 +423,7 @@ def cmd_train(args) -> int:
         if not sep or "." not in key:
             raise ChairsGenError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. train.steps=100")
         overrides[key] = _toml_value(value)
-    metrics = run_training(args.kind, args.config, data=args.data, out=args.out, resume=args.resume,
+    metrics = run_training(args.kind, args.config, data=args.data, out=args.out, resume=args.resume, init=args.init,
                            progress=not args.quiet, overrides=overrides)
     if metrics:
         print("last: " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in metrics.items()))
@@ -787,6 +787,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--data", help="prepared dataset folder (default: the recipe's [data] dir)")
     train.add_argument("--out", help="run folder (default: runs/<recipe name>)")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    train.add_argument("--init", metavar="CHECKPOINT",
+                       help="diffusion only: start from this checkpoint's weights and tokenizer (e.g. the shipped "
+                            "chairs_gen/assets/models/diffusion) with a new optimiser and schedule")
     train.add_argument("--set", nargs="*", default=[], metavar="TABLE.KEY=VALUE",
                        help="override recipe values, e.g. train.steps=200 train.batch_size=16")
     _quiet_argument(train)

@@ -306,3 +306,37 @@ def test_scenediffuser_position_embedding_default():
     assert not SceneDiffuserConfig().use_position_embedding  # the flat token: off, as SceneDiffuser
     assert not SceneDiffuserConfig.for_tokenizer(flat).use_position_embedding
     assert not SceneDiffuserConfig(**layout, use_position_embedding=False).use_position_embedding
+
+
+def test_object_extent_starts_as_the_identity_and_then_reads_the_bounding_box():
+    torch.manual_seed(0)
+    plain = ungated(pose_model(tokenizer())).eval()
+    with_extent = pose_model(tokenizer(), use_object_extent=True).eval()
+    missing, unexpected = with_extent.load_state_dict(plain.state_dict(), strict=False)
+    assert unexpected == [] and sorted(missing) == ["extent_mlp.0.bias", "extent_mlp.0.weight",
+                                                    "extent_mlp.2.bias", "extent_mlp.2.weight"]
+    x_t, t = inputs(plain)
+    condition = make_condition(3)
+    with torch.no_grad():
+        # its last Linear starts at zero: the output is the network's without it
+        torch.testing.assert_close(with_extent(x_t, t, condition), plain(x_t, t, condition))
+    with pytest.raises(ChairsGenError, match="object_centres"):
+        with_extent(x_t, t, replaced(condition, object_centres=None))
+
+    # without the centres' own encoding, the centres reach the network only through the box
+    torch.manual_seed(1)
+    boxed = ungated(pose_model(tokenizer(), use_object_extent=True, use_object_centres=False)).eval()
+    with torch.no_grad():
+        boxed.extent_mlp[-1].weight.normal_(std=0.5)
+        boxed.extent_mlp[-1].bias.normal_(std=0.5)
+        centres = condition.object_centres
+        low, high = centres.amin(1, keepdim=True), centres.amax(1, keepdim=True)
+        moved = low + (high - low) * torch.rand_like(centres)  # other points in the same box...
+        moved[:, :2] = torch.cat([low, high], 1)  # ...which keeps its corners
+        before = boxed(x_t, t, condition)
+        torch.testing.assert_close(boxed(x_t, t, replaced(condition, object_centres=moved)), before)
+        wider = replaced(condition, object_centres=centres * torch.tensor([1.0, 2.0, 1.0]))
+        assert (boxed(x_t, t, wider) - before).abs().amax((1, 2)).min() > 1e-3
+        # a dropped condition ignores the box as it ignores the object tokens
+        drop = torch.ones(BATCH, dtype=torch.bool)
+        torch.testing.assert_close(boxed(x_t, t, wider, drop_condition=drop), boxed(x_t, t, condition, drop_condition=drop))

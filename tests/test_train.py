@@ -103,6 +103,53 @@ def test_resume_and_restart_errors(smoke_run, tiny, tmp_path):
                      overrides={"model.denoiser": {"width": 32, "depth": 2, "heads": 4}})
 
 
+def test_init_starts_from_a_checkpoint_with_new_identity_modules(smoke_run, tiny, tmp_path):
+    from chairs_gen.train.config import load_recipe
+    from chairs_gen.train.tasks import DiffusionTask
+
+    source_dir = smoke_run / "checkpoint"
+    source = PoseDiffusion.from_description(read_config(source_dir)["model"])
+    load_weights_into(source, source_dir)
+    source.eval()
+    settings = {"model.denoiser.use_object_extent": True, "train.validate": False, "train.ema_decay": 0.0}
+    # the starting point: the source's weights and tokenizer, the new module as built (zero), the same outputs
+    task = DiffusionTask(load_recipe(SMOKE, settings), tiny)
+    new = task.initialise_from(source_dir)
+    assert new and all(".extent_mlp." in k for k in new)
+    weights = task.model.state_dict()
+    assert all(torch.equal(v, weights[k]) for k, v in source.state_dict().items())
+    assert task.model.tokenizer.state() == source.tokenizer.state()
+    assert task.train_set.tokenizer is task.model.tokenizer
+    g = torch.Generator().manual_seed(0)
+    x_t = torch.randn(3, source.tokenizer.num_tokens, source.tokenizer.token_dim, generator=g)
+    t = torch.tensor([3, 50, 90])
+    batch = task.collate([task.train_set[i] for i in range(3)])
+    started = task.model.eval()
+    with torch.no_grad():
+        torch.testing.assert_close(started.denoiser(x_t, t, started.condition(batch)),
+                                   source.denoiser(x_t, t, source.condition(batch)))
+
+    # training moves the new module; a stopped run resumes and keeps its provenance
+    out = tmp_path / "extent"
+    run_training("diffusion", SMOKE, data=str(tiny), out=out, init=source_dir, progress=False,
+                 overrides={**settings, "train.steps": 20, "train.stop_at": 10})
+    run_training("diffusion", SMOKE, data=str(tiny), out=out, resume=True, progress=False,
+                 overrides={**settings, "train.steps": 20})
+    config = read_config(out / "checkpoint")
+    assert config["step"] == 20 and config["model"]["initialised_from"] == str(source_dir)
+    trained = load_file(str(out / "checkpoint" / "model.safetensors"))
+    assert all(k in trained for k in new) and any(not torch.equal(trained[k], weights[k]) for k in new)
+
+    with pytest.raises(CheckpointError, match="another shape"):
+        run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "wide", init=source_dir, progress=False,
+                     overrides={"model.denoiser.width": 32})
+    with pytest.raises(ChairsGenError, match="choose one"):
+        run_training("diffusion", SMOKE, data=str(tiny), out=out, init=source_dir, resume=True, progress=False)
+    result = run_cli("train", "prior", "--config", str(ROOT / "training" / "prior.toml"), "--data", str(tiny),
+                     "--out", str(tmp_path / "p"), "--init", str(source_dir))
+    assert result.returncode == 2 and "--init is for diffusion runs" in result.stderr
+
+
 def test_bad_recipes_are_one_line_errors(tiny, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(SMOKE.read_text().replace("lr = 2e-3", "learning_rate = 2e-3"))

@@ -312,6 +312,15 @@ def _valid_mask(token_widths: tuple[int, ...]) -> Tensor:
     return torch.arange(max(token_widths))[None, :] < torch.tensor(token_widths)[:, None]
 
 
+def object_extent(condition: Condition) -> Tensor:
+    """(B, 6): the min and max per axis of the object tokens' centres (the object's bounding box
+    as its encoder sees it)."""
+    centres = condition.object_centres
+    if centres is None:
+        raise ChairsGenError("this network reads the object's extent: give Condition.object_centres")
+    return torch.cat([centres.amin(1), centres.amax(1)], -1)
+
+
 # --------------------------------------------------------------------------------------------------
 # PoseDenoiser (default)
 
@@ -366,6 +375,9 @@ class DenoiserConfig(TokenLayout):
     dropout: float = 0.0
     object_dim: int = 256  # the object encoder's token width
     use_object_centres: bool = True
+    # the bounding box of the object tokens' centres joins the timestep in every block's adaLN
+    # (PoseDenoiser's docstring); off in the shipped model
+    use_object_extent: bool = False
     use_articulation: bool = True
     num_joint_types: int = len(JOINT_TYPE_CODES)
     use_interaction: bool = True
@@ -420,6 +432,14 @@ class PoseDenoiser(nn.Module):
     projection -> output projection and every block's parameters get gradients once the gates
     have moved from zero (after the first optimiser step). With the flat layout (T = 1) the
     self-attention's query and key weights get no gradient (softmax over one key is 1).
+
+    `use_object_extent`: an MLP of the object's extent (the min and max per axis of the object
+    tokens' centres, metres) is added to the timestep embedding that drives every adaLN, as DiT adds
+    its class embedding. Cross-attention reads the object tokens one by one, and an extent is an
+    extreme over all of them; a standing body's spot beside the object depends on where the object
+    ends. Its last Linear starts at zero, so a network built with it computes what one without it
+    computes until it trains: weights trained without it load into it (`--init`) and start equal.
+    Where the condition is dropped the extent is zeroed, as the object tokens are.
     """
 
     def __init__(self, config: DenoiserConfig = DenoiserConfig()):
@@ -430,6 +450,8 @@ class PoseDenoiser(nn.Module):
         self.input_proj = PerTypeLinear(config.token_types, config.token_dim, width)
         self.token_embedding = nn.Parameter(torch.zeros(config.num_tokens, width))
         self.time_mlp = nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
+        self.extent_mlp = (nn.Sequential(nn.Linear(6, width), nn.SiLU(), nn.Linear(width, width))
+                           if config.use_object_extent else None)
         self.condition_encoder = ConditionEncoder(
             width, config.object_dim, use_object_centres=config.use_object_centres,
             use_articulation=config.use_articulation, num_joint_types=config.num_joint_types,
@@ -447,6 +469,9 @@ class PoseDenoiser(nn.Module):
         for modulation in [block.modulation for block in self.blocks] + [self.final_modulation]:
             nn.init.zeros_(modulation[-1].weight)
             nn.init.zeros_(modulation[-1].bias)
+        if self.extent_mlp is not None:
+            nn.init.zeros_(self.extent_mlp[-1].weight)
+            nn.init.zeros_(self.extent_mlp[-1].bias)
 
     @staticmethod
     def _init_weights(module: nn.Module) -> None:
@@ -464,6 +489,8 @@ class PoseDenoiser(nn.Module):
         x = torch.where(self.valid, x_t, 0)  # padded entries hold only noise
         h = self.input_proj(x) + self.token_embedding
         time = self.time_mlp(timestep_embedding(t, config.width))
+        if self.extent_mlp is not None:
+            time = time + self.extent_mlp(torch.where(drop[:, None], 0, object_extent(condition)))
         context, context_mask = self.condition_encoder(condition, drop)
         context = self.context_norm(context)
         for block in self.blocks:

@@ -10,8 +10,11 @@ from chairs_gen.train.config import KINDS, Recipe, load_recipe
 
 
 def run_training(kind: str, config: str | Path, *, data: str | None = None, out: str | Path | None = None,
-                 resume: bool = False, progress: bool = True, overrides: dict | None = None) -> dict:
-    """Train `kind` with the recipe at `config`; returns the last logged metrics."""
+                 resume: bool = False, init: str | Path | None = None, progress: bool = True,
+                 overrides: dict | None = None) -> dict:
+    """Train `kind` with the recipe at `config`; returns the last logged metrics. `init`: a
+    diffusion checkpoint (a shipped model will do) whose weights and tokenizer the run starts
+    from, with a new optimiser and schedule (`DiffusionTask.initialise_from`)."""
     import torch
 
     from chairs_gen.train.distributed import close_world, init_world
@@ -24,6 +27,10 @@ def run_training(kind: str, config: str | Path, *, data: str | None = None, out:
     out = Path(out or Path("runs") / Path(config).stem)
     if resume and not (out / CHECKPOINT_DIR / "config.json").exists():
         raise ChairsGenError(f"{out}: no checkpoint to resume from")
+    if init is not None and resume:
+        raise ChairsGenError("--init starts a new run from a checkpoint's weights; --resume continues one: choose one")
+    if init is not None and kind != "diffusion":
+        raise ChairsGenError("--init is for diffusion runs")
     if not resume and (out / CHECKPOINT_DIR).exists():
         raise ChairsGenError(f"{out}: already holds a run; use --resume to continue it or another --out")
     world = init_world()
@@ -32,6 +39,10 @@ def run_training(kind: str, config: str | Path, *, data: str | None = None, out:
             torch.set_num_threads(recipe.train.threads)
         torch.manual_seed(recipe.train.seed)
         task = build_task(recipe, data, progress=progress and world.main)
+        if init is not None:
+            new = task.initialise_from(init)
+            if new and world.main:
+                print(f"initialised from {init}; new (kept at their initialisation): {', '.join(new)}")
         trainer = Trainer(recipe, task, out, world, progress=progress)
         if resume:
             trainer.resume()

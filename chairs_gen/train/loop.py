@@ -68,9 +68,11 @@ def _append_jsonl(path: Path, record: dict) -> None:
 
 
 def _learned(description: dict) -> dict:
-    """A model description without its `sampling` tables: how a model is sampled is not learned, so
-    a run may resume with new sampling defaults (the checkpoints it writes then carry the new ones)."""
-    return {k: _learned(v) if isinstance(v, dict) else v for k, v in description.items() if k != "sampling"}
+    """A model description without its `sampling` tables (how a model is sampled is not learned, so
+    a run may resume with new sampling defaults; the checkpoints it writes then carry the new ones)
+    and without where its weights started (`initialised_from`: a resumed run keeps the saved one)."""
+    return {k: _learned(v) if isinstance(v, dict) else v for k, v in description.items()
+            if k not in ("sampling", "initialised_from")}
 
 
 def _truncate_metrics(path: Path, step: int) -> None:
@@ -145,6 +147,8 @@ class Trainer:
         if differences:
             raise ChairsGenError(f"{directory}: cannot resume, the model differs: " + "; ".join(differences[:4]))
         # the raw weights and the EMA shadow travel together in the training state
+        if "initialised_from" in saved["model"]:
+            self.task.initialised_from = saved["model"]["initialised_from"]
         holder = _StateHolder(self.model, self.ema)
         meta = load_training_state(directory, holder, self.optimizer, self.scheduler)
         position = meta["position"]

@@ -51,8 +51,39 @@ class DiffusionTask:
     def draws(self, batch_size: int, generator: torch.Generator) -> dict:
         return self.model.draws(batch_size, generator)
 
+    def initialise_from(self, directory: str | Path) -> list[str]:
+        """Start from the sampling weights and the tokenizer of the diffusion checkpoint at
+        `directory` (fine-tuning; a shipped model has no optimiser state to resume). The recipe may
+        add modules that start as the identity (`use_object_extent`); they are left as built and
+        their parameter names returned. Anything else that differs is an error: a tensor of
+        another shape, one the recipe's model lacks, another label vocabulary or token layout."""
+        from chairs_gen.train.checkpoint import CheckpointError, load_checkpoint
+
+        source, _ = load_checkpoint(directory, "diffusion")
+        if source.interactions != self.model.interactions:
+            raise CheckpointError(f"{directory}: its interactions ({', '.join(source.interactions[1:])}) are not this "
+                                  f"data's ({', '.join(self.model.interactions[1:])})")
+        if source.tokenizer.config != self.model.tokenizer.config:
+            raise CheckpointError(f"{directory}: its token layout {source.tokenizer.config} is not the recipe's "
+                                  f"{self.model.tokenizer.config}")
+        weights, expected = source.state_dict(), self.model.state_dict()
+        unexpected = sorted(set(weights) - set(expected))
+        shapes = sorted(k for k in set(weights) & set(expected) if weights[k].shape != expected[k].shape)
+        if unexpected or shapes:
+            listed = [f"{k} (not in the recipe's model)" for k in unexpected] + [f"{k} (another shape)" for k in shapes]
+            raise CheckpointError(f"{directory}: does not fit the recipe's model: {'; '.join(listed[:4])}")
+        self.model.load_state_dict(weights, strict=False)
+        # the network learned on tokens normalised by the source's statistics: keep them (the
+        # datasets hold this same tokenizer object)
+        self.model.tokenizer.mean, self.model.tokenizer.std = source.tokenizer.mean.clone(), source.tokenizer.std.clone()
+        self.initialised_from = str(directory)
+        return sorted(set(expected) - set(weights))
+
     def describe(self) -> dict:
-        return {**self.model.describe(), "data": _data_description(self.directory, self.manifest)}
+        description = {**self.model.describe(), "data": _data_description(self.directory, self.manifest)}
+        if getattr(self, "initialised_from", None):
+            description["initialised_from"] = self.initialised_from
+        return description
 
 
 def build_task(recipe: Recipe, data_dir: str | Path | None = None, progress: bool = False):
