@@ -41,8 +41,8 @@ def run_training(kind: str, config: str | Path, *, data: str | None = None, out:
         task = build_task(recipe, data, progress=progress and world.main)
         if init is not None:
             new = task.initialise_from(init)
-            if new and world.main:
-                print(f"initialised from {init}; new (kept at their initialisation): {', '.join(new)}")
+            if world.main:
+                print(f"initialised from {init}" + (f"; new (kept at their initialisation): {', '.join(new)}" if new else ""))
         trainer = Trainer(recipe, task, out, world, progress=progress)
         if resume:
             trainer.resume()
