@@ -140,7 +140,7 @@ def test_init_starts_from_a_checkpoint_with_new_identity_modules(smoke_run, tiny
     trained = load_file(str(out / "checkpoint" / "model.safetensors"))
     assert all(k in trained for k in new) and any(not torch.equal(trained[k], weights[k]) for k in new)
 
-    with pytest.raises(CheckpointError, match="another shape"):
+    with pytest.raises(CheckpointError, match=r"shape mismatch: .* in the file vs .* in the model"):
         run_training("diffusion", SMOKE, data=str(tiny), out=tmp_path / "wide", init=source_dir, progress=False,
                      overrides={"model.denoiser.width": 32})
     with pytest.raises(ChairsGenError, match="choose one"):

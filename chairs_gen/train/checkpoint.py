@@ -104,10 +104,12 @@ def read_weights(directory: str | os.PathLike) -> dict[str, torch.Tensor]:
         raise CheckpointError(f"{path}: unreadable ({exc})") from None
 
 
-def check_fits(model: torch.nn.Module, weights: dict[str, torch.Tensor], where: str) -> None:
-    """Raise a CheckpointError that lists every missing, unexpected and mis-shaped tensor."""
+def check_fits(model: torch.nn.Module, weights: dict[str, torch.Tensor], where: str,
+               allow_missing: bool = False) -> None:
+    """Raise a CheckpointError that lists every missing, unexpected and mis-shaped tensor
+    (`allow_missing`: tensors of the model that the weights lack are not an error)."""
     expected = model.state_dict()
-    missing = sorted(set(expected) - set(weights))
+    missing = [] if allow_missing else sorted(set(expected) - set(weights))
     unexpected = sorted(set(weights) - set(expected))
     shapes = [f"{k} {tuple(weights[k].shape)} in the file vs {tuple(v.shape)} in the model"
               for k, v in expected.items() if k in weights and weights[k].shape != v.shape]

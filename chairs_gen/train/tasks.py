@@ -30,6 +30,7 @@ class DiffusionTask:
         directory = Path(data_dir or recipe.data.dir)
         self.manifest = read_manifest(directory)
         self.directory = directory
+        self.initialised_from: str | None = None  # the checkpoint `initialise_from` read
         data = recipe.data
         self.train_set = PreparedDataset(directory, data.train_split, num_points=data.num_points)
         if len(self.train_set) == 0:
@@ -57,7 +58,7 @@ class DiffusionTask:
         add modules that start as the identity (`use_object_extent`); they are left as built and
         their parameter names returned. Anything else that differs is an error: a tensor of
         another shape, one the recipe's model lacks, another label vocabulary or token layout."""
-        from chairs_gen.train.checkpoint import CheckpointError, load_checkpoint
+        from chairs_gen.train.checkpoint import CheckpointError, check_fits, load_checkpoint
 
         source, _ = load_checkpoint(directory, "diffusion")
         if source.interactions != self.model.interactions:
@@ -66,22 +67,18 @@ class DiffusionTask:
         if source.tokenizer.config != self.model.tokenizer.config:
             raise CheckpointError(f"{directory}: its token layout {source.tokenizer.config} is not the recipe's "
                                   f"{self.model.tokenizer.config}")
-        weights, expected = source.state_dict(), self.model.state_dict()
-        unexpected = sorted(set(weights) - set(expected))
-        shapes = sorted(k for k in set(weights) & set(expected) if weights[k].shape != expected[k].shape)
-        if unexpected or shapes:
-            listed = [f"{k} (not in the recipe's model)" for k in unexpected] + [f"{k} (another shape)" for k in shapes]
-            raise CheckpointError(f"{directory}: does not fit the recipe's model: {'; '.join(listed[:4])}")
+        weights = source.state_dict()
+        check_fits(self.model, weights, str(directory), allow_missing=True)
         self.model.load_state_dict(weights, strict=False)
         # the network learned on tokens normalised by the source's statistics: keep them (the
         # datasets hold this same tokenizer object)
         self.model.tokenizer.mean, self.model.tokenizer.std = source.tokenizer.mean.clone(), source.tokenizer.std.clone()
         self.initialised_from = str(directory)
-        return sorted(set(expected) - set(weights))
+        return sorted(set(self.model.state_dict()) - set(weights))
 
     def describe(self) -> dict:
         description = {**self.model.describe(), "data": _data_description(self.directory, self.manifest)}
-        if getattr(self, "initialised_from", None):
+        if self.initialised_from:
             description["initialised_from"] = self.initialised_from
         return description
 
