@@ -226,7 +226,8 @@ def cmd_sample(args) -> int:
                               filter=args.filter, oversample=args.oversample, max_rounds=args.max_rounds,
                               max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
-                              max_prior_score=args.max_prior_score, selection=args.selection, refine=args.refine,
+                              max_prior_score=args.max_prior_score, selection=args.selection, repair=args.repair,
+                              refine=args.refine,
                               seed=args.seed, trajectory=args.trajectory).for_model(model)
     say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
     samples = sample_interactions(model, body, obj, state, settings, num_points=num_points, prior=prior, progress=say)
@@ -237,7 +238,8 @@ def cmd_sample(args) -> int:
     dropped = ", ".join(f"{k} {v}" for k, v in report["dropped"].items()) or "none"
     rounds = f" in {report['rounds']} rounds" if report["rounds"] > 1 else ""
     centred = f" ({report['centred']} of them cluster centres)" if "centred" in report else ""
-    print(f"drew {report['drawn']}{rounds}, dropped {report['drawn'] - report['passed']} ({dropped}), "
+    repaired = f", moved {report['repaired']} out of the object" if "repaired" in report else ""
+    print(f"drew {report['drawn']}{rounds}{repaired}, dropped {report['drawn'] - report['passed']} ({dropped}), "
           f"kept {report['kept']}{centred}")
     if args.interaction is None and set(report["interactions"]) != {"none"}:
         kinds = collections.Counter(report["interactions"])
@@ -522,6 +524,9 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                              "plausible, and as varied as the data); 'centres' (the default): each of the diverse "
                              "--n replaced by the mean body of the candidates nearest it, moved out of the object, "
                              "where that passes the filter (nearer the data's poses)")
+    parser.add_argument("--repair", action="store_true", default=defaults.repair,
+                        help="move the candidates that the filter would drop for penetration out of the object "
+                             "(50 steps of penetration removal) and keep them in the pool where they then pass")
 
 
 def _temperature_arguments(parser: argparse.ArgumentParser) -> None:
@@ -545,7 +550,8 @@ def _sampling_options(args) -> dict:
 
 def _filter_options(args) -> dict:
     """What `_filter_selection_arguments` parsed, as `evaluate`'s `filter_options`."""
-    return {"selection": args.selection, "oversample": args.oversample, "max_rounds": args.max_rounds}
+    return {"selection": args.selection, "oversample": args.oversample, "max_rounds": args.max_rounds,
+            "repair": args.repair}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -76,6 +76,9 @@ class SampleSettings:
     # nearest it, where that mean passes the filter (`centre_bodies`): nearer the data's poses
     # than the diverse n in five paired measurements (docs/results.md, 2026-12-18)
     selection: str = "centres"
+    # with the filter: candidates dropped for penetration are moved out of the object
+    # (`repair_candidates`) and kept in the pool where they then pass, instead of being lost
+    repair: bool = False
     refine: bool = False
     seed: int = 0
     trajectory: bool = False
@@ -333,6 +336,41 @@ class Candidates:
                           {k: np.concatenate([r.scores[k] for r in rounds]) for k in rounds[0].scores}, trajectory)
 
 
+def repair_candidates(candidates: Candidates, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor,
+                      settings: SampleSettings, prior=None) -> tuple[Candidates, int]:
+    """`candidates` with each one that the filter drops for penetration (either side) moved out of
+    the object by 50 steps of penetration removal (as `centre_bodies` moves its means) and scored
+    again; the moved body takes its draw's place where it then passes the filter. Returns them and
+    how many were replaced. Why: the model puts whole interactions a few centimetres into some
+    objects (beside the sofa of the test split, 16-19 of 18-19 standing draws per seed), and
+    dropping them all leaves those poses uncovered (docs/results.md, 2026-12-21 14:33). A recorded
+    denoising trajectory still ends at the draw, not at the moved body."""
+    from chairs_gen.interaction.removal import RemovalConfig, remove_penetration
+
+    reasons = drop_reasons(candidates.scores, settings)
+    penetrating = np.flatnonzero(reasons["penetration_depth"] | reasons["body_penetration"])
+    if not len(penetrating):
+        return candidates, 0
+    moved = remove_penetration(candidates.params[torch.as_tensor(penetrating)], body, obj, state,
+                               RemovalConfig(steps=50))
+    with torch.no_grad():
+        moved_bodies = body(moved)
+    moved_scores = score_samples(body, moved, obj, state, prior, body_output=moved_bodies)
+    passing = ~dropped_mask(drop_reasons(moved_scores, settings), len(penetrating))
+    if not passing.any():
+        return candidates, 0
+    replaced = penetrating[passing]
+    mask = torch.zeros(candidates.params.batch_size, dtype=torch.bool)
+    mask[torch.as_tensor(replaced)] = True
+    joints = candidates.joints.clone()
+    joints[mask] = moved_bodies.joints[torch.as_tensor(passing)]
+    scores = {k: v.copy() for k, v in candidates.scores.items()}
+    for key, value in moved_scores.items():
+        scores[key][replaced] = value[passing]
+    params = candidates.params.with_rows(mask, moved[torch.as_tensor(passing)])
+    return Candidates(params, candidates.interaction_index, joints, scores, candidates.trajectory), len(replaced)
+
+
 def round_seed(seed: int, index: int) -> int:
     """The seed of a filter's round `index` (0: `seed` itself, so that one round is what it always was)."""
     return seed if index == 0 else int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
@@ -362,14 +400,20 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     batch = condition_batch(obj, state, num_points, per_round, model.interaction_index(settings.interaction))
     sampler, guidance = sampler_and_guidance(model, body, obj, state, settings)
     rounds: list[Candidates] = []
-    passed = 0
+    passed = repaired = 0
     while not rounds or (settings.filter and passed < settings.n and len(rounds) < settings.max_rounds):
         if progress:
             again = f", round {len(rounds) + 1}: {passed} of {settings.n} passed so far" if rounds else ""
             steps = f"-{settings.steps}" if settings.sampler == "ddim" else ""
             progress(f"drawing {per_round} candidates ({settings.sampler}{steps}{again})")
-        rounds.append(draw_candidates(model, body, obj, state, batch, sampler, guidance, settings,
-                                      round_seed(settings.seed, len(rounds)), prior))
+        drawn_round = draw_candidates(model, body, obj, state, batch, sampler, guidance, settings,
+                                      round_seed(settings.seed, len(rounds)), prior)
+        if settings.filter and settings.repair:
+            if progress:
+                progress("moving the candidates that penetrate out of the object (--repair)")
+            drawn_round, count = repair_candidates(drawn_round, body, obj, state, settings, prior)
+            repaired += count
+        rounds.append(drawn_round)
         if settings.filter:
             passed += int((~dropped_mask(drop_reasons(rounds[-1].scores, settings), per_round)).sum())
     drawn_all = Candidates.cat(rounds)
@@ -385,6 +429,8 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     report = {"drawn": drawn, "rounds": len(rounds), "passed": int((~dropped).sum()), "kept": len(order),
               "fallback": fallback, "dropped": {name: int(mask.sum()) for name, mask in reasons.items()},
               "interactions": [model.interactions[int(drawn_all.interaction_index[i])] for i in order]}
+    if settings.filter and settings.repair:
+        report["repaired"] = repaired
     keep = torch.as_tensor(order, dtype=torch.long)
     if settings.selection == "centres" and settings.filter and not fallback:
         if progress:

@@ -242,6 +242,55 @@ def test_the_filter_draws_more_rounds_while_too_few_pass(trained, open_body):
     assert round_seed(11, 0) == 11 and len({round_seed(11, k) for k in range(6)}) == 6
 
 
+def test_repair_moves_penetrating_candidates_out_and_keeps_those_that_then_pass(trained, open_body):
+    from chairs_gen.data.prepared import PreparedDataset
+    from chairs_gen.sampling import (SampleSettings, drop_reasons, load_checkpoint_for_sampling, repair_candidates,
+                                     sample_interactions, score_samples)
+
+    data, checkpoint = trained
+    model, num_points, _ = load_checkpoint_for_sampling(checkpoint)
+    obj = PreparedDataset(data, "train", num_points=num_points).object("office_chair_0_002")
+    state = obj.state({})
+
+    def draw(**options):
+        settings = SampleSettings(**{"n": 4, "oversample": 4, "max_rounds": 1, "seed": 5, "max_contact": 1.0,
+                                     **options})
+        return sample_interactions(model, open_body, obj, state, settings, num_points=num_points)
+
+    # the filter's round of 4 x 4 is these 16 draws (the same batch and seed); thresholds that half of the 16 unfiltered draws fail on penetration
+    plain = draw(filter=False, n=16)
+    limit = float(np.median(np.maximum(plain.scores["penetration_depth"], plain.scores["body_penetration_max"])))
+    thresholds = {"max_penetration": limit, "max_body_penetration": limit}
+    without, repaired = draw(**thresholds), draw(repair=True, **thresholds)
+    assert "repaired" not in without.report and repaired.report["repaired"] >= 1
+    # the same 16 draws: the moved ones join those that passed as they were
+    assert repaired.report["passed"] == without.report["passed"] + repaired.report["repaired"]
+    for name, value in (("penetration_depth", limit), ("body_penetration_max", limit)):
+        assert (repaired.scores[name] <= value).all()
+
+    # on the candidates themselves: only rows dropped for penetration move, each moved row passes
+    # and carries its own body's joints and scores; the labels stay
+    from chairs_gen.sampling import Candidates
+    settings = SampleSettings(max_contact=1.0, **thresholds)
+    params = plain.params
+    with torch.no_grad():
+        bodies = open_body(params)
+    scores = score_samples(open_body, params, obj, state, body_output=bodies)
+    labels = torch.arange(16)
+    out, count = repair_candidates(Candidates(params, labels, bodies.joints, scores), open_body, obj, state, settings)
+    reasons = drop_reasons(scores, settings)
+    penetrating = reasons["penetration_depth"] | reasons["body_penetration"]
+    moved = ((out.params.transl - params.transl).norm(dim=-1) > 1e-7).numpy() | \
+        ((out.params.body_pose - params.body_pose).abs().amax((1, 2, 3)) > 1e-7).numpy()
+    assert count == int(moved.sum()) >= 1 and not (moved & ~penetrating).any()
+    assert torch.equal(out.interaction_index, labels)
+    with torch.no_grad():
+        moved_joints = open_body(out.params[torch.as_tensor(moved)]).joints
+    torch.testing.assert_close(out.joints[torch.as_tensor(moved)], moved_joints)
+    assert not drop_reasons({k: v[moved] for k, v in out.scores.items()}, settings)["penetration_depth"].any()
+    assert (out.scores["penetration_depth"][moved] < scores["penetration_depth"][moved]).all()
+
+
 def test_an_open_label_is_drawn_from_the_head_and_none_drops_it(trained, open_body):
     from chairs_gen.data.prepared import PreparedDataset
     from chairs_gen.sampling import SampleSettings, load_checkpoint_for_sampling, sample_interactions
@@ -426,7 +475,7 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
                      "--quiet")
     assert result.returncode == 0, result.stderr
     report = __import__("json").loads(out.read_text())
-    assert report["filter_options"] == {"selection": "diverse", "oversample": 4.0, "max_rounds": 4}
+    assert report["filter_options"] == {"selection": "diverse", "oversample": 4.0, "max_rounds": 4, "repair": False}
     plain = report["variants"]["plain"]
     assert plain["overall"]["samples"] == 2 * len(report["objects"])  # no filter: every draw counts
     assert 0.0 <= plain["overall"]["plausible_rate"] <= 1.0
@@ -465,7 +514,7 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     expected = sum(r["penetration_depth_mm"] * r["samples"] for r in rows) / sum(r["samples"] for r in rows)
     assert a["variants"]["plain"]["articulated"]["penetration_depth_mm"] == pytest.approx(expected)
     assert a["variants"]["plain"]["articulated"]["samples"] == 4
-    assert a["filter_options"] == {"selection": "diverse", "oversample": 3.0, "max_rounds": 4}
+    assert a["filter_options"] == {"selection": "diverse", "oversample": 3.0, "max_rounds": 4, "repair": False}
     assert a["sampling_options"] == {"temperature": 0.8, "translation_temperature": 1.0}
     filtered = a["variants"]["filtered"]
     # the prior scored what the filter kept: its score is a column, the mean of the kept samples' scores
