@@ -269,6 +269,18 @@ def cluster_weights(joints: torch.Tensor, medoids: list[int]) -> torch.Tensor:
     return members / members.sum(1, keepdim=True)
 
 
+def moved_out(params: BodyParams, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, prior=None):
+    """`params` moved out of the object by 50 of `remove_penetration`'s 200 steps (enough for 275
+    of the 381 failing cluster means of an evaluation to pass, docs/results.md), with their posed
+    bodies and scores: (BodyParams, body output, scores)."""
+    from chairs_gen.interaction.removal import RemovalConfig, remove_penetration
+
+    moved = remove_penetration(params, body, obj, state, RemovalConfig(steps=50))
+    with torch.no_grad():
+        bodies = body(moved)
+    return moved, bodies, score_samples(body, moved, obj, state, prior, body_output=bodies)
+
+
 def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: torch.Tensor, medoids: list[int],
                   body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, settings: SampleSettings,
                   prior=None) -> tuple[BodyParams, dict[str, np.ndarray], np.ndarray]:
@@ -279,18 +291,14 @@ def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: tor
     off); elsewhere the medoid stays. A centre stands for its cluster better than any one member:
     the n centres cover the data more closely than the n medoids (docs/results.md, 2026-12-18
     17:02). Returns the C bodies, their scores and (C,) True where a centre replaced its medoid."""
-    from chairs_gen.interaction.removal import RemovalConfig, remove_penetration
-
     count = len(medoids)
     centres = params.weighted_mean(cluster_weights(joints, medoids))
     centre_scores = score_samples(body, centres, obj, state, prior)
     failing = dropped_mask(drop_reasons(centre_scores, settings), count)
-    if failing.any():
-        # 50 of remove_penetration's 200 steps, on the failing means alone: enough for 275 of the 381
-        # means of an evaluation to pass (docs/results.md); each body is scored once
-        moved = remove_penetration(centres[torch.as_tensor(failing)], body, obj, state, RemovalConfig(steps=50))
+    if failing.any():  # the failing means alone; each body is scored once
+        moved, _, moved_scores = moved_out(centres[torch.as_tensor(failing)], body, obj, state, prior)
         centres = centres.with_rows(torch.as_tensor(failing), moved)
-        for key, value in score_samples(body, moved, obj, state, prior).items():
+        for key, value in moved_scores.items():
             centre_scores[key][failing] = value
     centred = ~dropped_mask(drop_reasons(centre_scores, settings), count)
     mask = torch.as_tensor(centred)
@@ -339,35 +347,31 @@ class Candidates:
 def repair_candidates(candidates: Candidates, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor,
                       settings: SampleSettings, prior=None) -> tuple[Candidates, int]:
     """`candidates` with each one that the filter drops for penetration (either side) moved out of
-    the object by 50 steps of penetration removal (as `centre_bodies` moves its means) and scored
-    again; the moved body takes its draw's place where it then passes the filter. Returns them and
-    how many were replaced. Why: the model puts whole interactions a few centimetres into some
-    objects (beside the sofa of the test split, 16-19 of 18-19 standing draws per seed), and
-    dropping them all leaves those poses uncovered (docs/results.md, 2026-12-21 14:33). A recorded
-    denoising trajectory still ends at the draw, not at the moved body."""
-    from chairs_gen.interaction.removal import RemovalConfig, remove_penetration
-
+    the object (`moved_out`, as `centre_bodies` moves its means) and scored again; the moved body
+    takes its draw's place where it then passes the filter. Returns them and how many were
+    replaced. Why: the model puts whole interactions a few centimetres into some objects (beside
+    the sofa of the test split, 10-17 of 18-19 standing draws per seed penetrate it, and at one
+    seed none of them passes), and dropping them all leaves those poses uncovered (docs/results.md,
+    2026-12-21 14:33). A recorded denoising trajectory still ends at the draw, not at the moved body."""
     reasons = drop_reasons(candidates.scores, settings)
     penetrating = np.flatnonzero(reasons["penetration_depth"] | reasons["body_penetration"])
     if not len(penetrating):
         return candidates, 0
-    moved = remove_penetration(candidates.params[torch.as_tensor(penetrating)], body, obj, state,
-                               RemovalConfig(steps=50))
-    with torch.no_grad():
-        moved_bodies = body(moved)
-    moved_scores = score_samples(body, moved, obj, state, prior, body_output=moved_bodies)
+    moved, moved_bodies, moved_scores = moved_out(candidates.params[torch.as_tensor(penetrating)], body, obj, state,
+                                                  prior)
     passing = ~dropped_mask(drop_reasons(moved_scores, settings), len(penetrating))
-    if not passing.any():
-        return candidates, 0
     replaced = penetrating[passing]
+    if not len(replaced):
+        return candidates, 0
     mask = torch.zeros(candidates.params.batch_size, dtype=torch.bool)
     mask[torch.as_tensor(replaced)] = True
+    passing = torch.as_tensor(passing)
     joints = candidates.joints.clone()
-    joints[mask] = moved_bodies.joints[torch.as_tensor(passing)]
+    joints[mask] = moved_bodies.joints[passing]
     scores = {k: v.copy() for k, v in candidates.scores.items()}
     for key, value in moved_scores.items():
-        scores[key][replaced] = value[passing]
-    params = candidates.params.with_rows(mask, moved[torch.as_tensor(passing)])
+        scores[key][replaced] = value[passing.numpy()]
+    params = candidates.params.with_rows(mask, moved[passing])
     return Candidates(params, candidates.interaction_index, joints, scores, candidates.trajectory), len(replaced)
 
 

@@ -244,8 +244,8 @@ def test_the_filter_draws_more_rounds_while_too_few_pass(trained, open_body):
 
 def test_repair_moves_penetrating_candidates_out_and_keeps_those_that_then_pass(trained, open_body):
     from chairs_gen.data.prepared import PreparedDataset
-    from chairs_gen.sampling import (SampleSettings, drop_reasons, load_checkpoint_for_sampling, repair_candidates,
-                                     sample_interactions, score_samples)
+    from chairs_gen.sampling import (Candidates, SampleSettings, drop_reasons, load_checkpoint_for_sampling,
+                                     repair_candidates, sample_interactions, score_samples)
 
     data, checkpoint = trained
     model, num_points, _ = load_checkpoint_for_sampling(checkpoint)
@@ -257,7 +257,8 @@ def test_repair_moves_penetrating_candidates_out_and_keeps_those_that_then_pass(
                                      **options})
         return sample_interactions(model, open_body, obj, state, settings, num_points=num_points)
 
-    # the filter's round of 4 x 4 is these 16 draws (the same batch and seed); thresholds that half of the 16 unfiltered draws fail on penetration
+    # the filter's round of 4 x 4 is these 16 draws (the same batch and seed); thresholds that half
+    # of them fail on penetration
     plain = draw(filter=False, n=16)
     limit = float(np.median(np.maximum(plain.scores["penetration_depth"], plain.scores["body_penetration_max"])))
     thresholds = {"max_penetration": limit, "max_body_penetration": limit}
@@ -270,7 +271,6 @@ def test_repair_moves_penetrating_candidates_out_and_keeps_those_that_then_pass(
 
     # on the candidates themselves: only rows dropped for penetration move, each moved row passes
     # and carries its own body's joints and scores; the labels stay
-    from chairs_gen.sampling import Candidates
     settings = SampleSettings(max_contact=1.0, **thresholds)
     params = plain.params
     with torch.no_grad():

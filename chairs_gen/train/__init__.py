@@ -42,7 +42,8 @@ def run_training(kind: str, config: str | Path, *, data: str | None = None, out:
         if init is not None:
             new = task.initialise_from(init)
             if world.main:
-                print(f"initialised from {init}" + (f"; new (kept at their initialisation): {', '.join(new)}" if new else ""))
+                added = f"; new (kept at their initialisation): {', '.join(new)}" if new else ""
+                print(f"initialised from {init}{added}")
         trainer = Trainer(recipe, task, out, world, progress=progress)
         if resume:
             trainer.resume()
