@@ -1,7 +1,7 @@
 """How well choices from a model's candidates can cover a split's poses, up to one that sees them.
 
     python benchmarks/selection_bound.py --data datasets/chairs-like [--checkpoint DIR] [--prior DIR] \\
-        [--split test] [--n 32] [--oversample 6] [--seed 0]
+        [--split test] [--n 32] [--oversample K] [--seed 0]
 
 Each object is drawn as `chairs-gen evaluate` draws it (`eval.evaluate.object_draws`: the same
 states and seeds), one round of `--oversample` candidates per kept sample, unfiltered, and each
@@ -9,7 +9,7 @@ draw's candidates are kept by:
 - best: the best ranked of those that pass the filter's thresholds (`--selection best`, one round);
 - diverse (the filter's, one round): `sampling.covering_selection` of those that pass, covering all
   drawn, as `sample_interactions` chooses with `--selection diverse`;
-- centres (the default, one round): those medoids replaced by their clusters' mean bodies where
+- centres (the default, one round): those medoids replaced by their clusters' centres where
   these pass (`sampling.centre_bodies`);
 - diverse, no filter: the same, choosing from all;
 - oracle, of those that pass / of all: the greedy choice that covers the object's ground-truth poses
@@ -63,7 +63,8 @@ def main() -> None:
                         help="the prior whose score ranks the candidates, as the filter ranks them")
     parser.add_argument("--split", default="test")
     parser.add_argument("--n", type=_positive_int, default=32, help="samples per object")
-    parser.add_argument("--oversample", type=float, default=6.0, help="candidates per kept sample")
+    parser.add_argument("--oversample", type=float, default=None,
+                        help="candidates per kept sample (default: the filter's)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
@@ -77,6 +78,8 @@ def main() -> None:
     from chairs_gen.sampling import (SampleSettings, centre_bodies, drop_reasons, dropped_mask, load_sampling_models,
                                      sample_interactions)
 
+    if args.oversample is None:
+        args.oversample = SampleSettings().oversample
     models = load_sampling_models(args.checkpoint, args.prior)
     dataset = PreparedDataset(args.data, args.split, num_points=models.num_points)
     truth = ground_truth_by_object(dataset, models.body)

@@ -210,12 +210,29 @@ def _load_sample_object(args):
     return obj, obj.state(parse_state_args(args.state))
 
 
+# `sample`'s options that only the filter reads (argparse dest -> flag)
+FILTER_ONLY_OPTIONS = {"oversample": "--oversample", "max_rounds": "--max-rounds", "selection": "--selection",
+                       "repair": "--repair", "max_penetration": "--max-penetration", "max_contact": "--max-contact",
+                       "max_prior_score": "--max-prior-score"}
+
+
+def _warn_unused_filter_options(args) -> None:
+    """With --no-filter, a filter option set away from its default would be silently ignored: say so."""
+    parser_defaults = build_parser().parse_args(["sample", "--object", "x"])
+    given = [flag for dest, flag in FILTER_ONLY_OPTIONS.items() if getattr(args, dest) != getattr(parser_defaults, dest)]
+    if given:
+        warnings.warn(f"{', '.join(given)} {'has' if len(given) == 1 else 'have'} no effect with --no-filter",
+                      ChairsGenWarning)
+
+
 def cmd_sample(args) -> int:
     from chairs_gen.sampling import SampleSettings, load_sampling_models, sample_interactions, settings_metadata
 
     if args.trajectory and not args.rrd:
         warnings.warn("--trajectory logs the denoising steps to the recording; without --rrd there is none",
                       ChairsGenWarning)
+    if not args.filter:
+        _warn_unused_filter_options(args)
     obj, state = _load_sample_object(args)
     models = load_sampling_models(args.checkpoint, args.prior, args.body, use_prior=args.filter)
     model, num_points, body, prior = models.model, models.num_points, models.body, models.prior
@@ -522,8 +539,9 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                         help="which passing candidates to keep: 'best': the --n best ranked; 'diverse': the --n that "
                              "together stand closest (mean joint distance) to every candidate drawn (k-medoids: as "
                              "plausible, and as varied as the data); 'centres' (the default): each of the diverse "
-                             "--n replaced by the mean body of the candidates nearest it, moved out of the object, "
-                             "where that passes the filter (nearer the data's poses)")
+                             "--n replaced by the centre of the candidates nearest it (their mean, moved toward their "
+                             "geometric median), moved out of the object, where that passes the filter (nearer the "
+                             "data's poses)")
     parser.add_argument("--repair", action="store_true", default=defaults.repair,
                         help="move the candidates that the filter would drop for penetration out of the object "
                              "(50 steps of penetration removal) and keep them in the pool where they then pass")

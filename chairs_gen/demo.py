@@ -10,6 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
+# candidates drawn per kept sample: half of `sample`'s default (12), which keeps the demo well
+# under two minutes on 2 CPU cores (74 s at 12, 44-50 s at 6, docs/results.md 2026-12-21 17:58)
+DEMO_OVERSAMPLE = 6.0
 # (family, index, [states]): rigid chairs once, articulated ones at two states
 DEMO_OBJECTS = (
     ("dining_chair", 0, [{}]),
@@ -42,7 +45,8 @@ def run_demo(out: str | os.PathLike = "demo.rrd", n: int = 4, seed: int = 0,
                 state = obj.state({k: v for k, v in values.items() if k in obj.joint_names})
                 if progress:
                     progress(f"{obj.name} {values or 'default state'}")
-                settings = SampleSettings(n=n, seed=seed + row)  # the defaults `sample` runs
+                # the defaults `sample` runs, with fewer candidates
+                settings = SampleSettings(n=n, seed=seed + row, oversample=DEMO_OVERSAMPLE)
                 samples = sample_interactions(models.model, body, obj, state, settings, num_points=models.num_points,
                                               prior=models.prior)
                 log_samples(rec, obj, state, body, samples.params, samples.scores, root=f"demo/{row}",

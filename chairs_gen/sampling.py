@@ -2,7 +2,7 @@
 diffusion model (DDIM or DDPM, classifier-free and physics guidance), score every one (CHAIRS
 penetration depth, body-side penetration, contact value, interaction prior score), drop those
 over the thresholds (drawing more rounds while fewer than `n` pass), rank the rest and keep `n` of them (by default
-the n that together stand closest to all that was drawn, each replaced by its cluster's mean body where that passes;
+the n that together stand closest to all that was drawn, each replaced by its cluster's centre body where that passes;
 or those n as drawn, the diverse set; or the n best ranked); optionally refine the
 kept ones by penetration removal. Physics guidance is off by default: the filter alone keeps only plausible samples,
 and unguided they stay nearer the data. `load_sampling_models` finds the models (given or shipped) and the body they need.
@@ -61,7 +61,10 @@ class SampleSettings:
     # guide only at steps with alphas_cumprod >= this (0: every step); None: the model's
     guidance_min_alpha_cumprod: float | None = None
     filter: bool = True
-    oversample: float = 6.0  # with the filter: candidates drawn per kept sample, each round
+    # with the filter: candidates drawn per kept sample, each round. 12: the centres stand on
+    # twice the draws of 6, for 0.3 cm better coverage and 2-4 mm better precision at twice the
+    # sampling time (docs/results.md, 2026-12-21 17:58)
+    oversample: float = 12.0
     # with the filter: while fewer than n have passed, draw another round of as many candidates
     # (another seed), up to this many rounds in all; 1: one round, whatever passes
     max_rounds: int = 4
@@ -72,8 +75,8 @@ class SampleSettings:
     # which of the candidates that pass the filter are kept: "best": the n best ranked; "diverse":
     # the n of those that pass that best cover every candidate drawn (`covering_selection`): as
     # plausible, and as varied as the data (APD 1.01x; "best" 0.81x, the poses the ranking favours);
-    # "centres" (the default): each of the diverse n replaced by the mean body of the candidates
-    # nearest it, where that mean passes the filter (`centre_bodies`): nearer the data's poses
+    # "centres" (the default): each of the diverse n replaced by the centre of the candidates
+    # nearest it, where that centre passes the filter (`centre_bodies`): nearer the data's poses
     # than the diverse n in five paired measurements (docs/results.md, 2026-12-18)
     selection: str = "centres"
     # with the filter: candidates dropped for penetration are moved out of the object
@@ -269,6 +272,33 @@ def cluster_weights(joints: torch.Tensor, medoids: list[int]) -> torch.Tensor:
     return members / members.sum(1, keepdim=True)
 
 
+def cluster_centres(params: BodyParams, joints: torch.Tensor, medoids: list[int], body: BodyModel,
+                    rounds: int = 3) -> BodyParams:
+    """C cluster centres over the K candidates `params` (their `joints` (K, 22, 3)), started at
+    the mean bodies of the `medoids`' clusters (`cluster_weights`) and moved by `rounds` rounds of
+    k-medians: each candidate goes to its nearest centre (MPJPE) and each centre to its members'
+    mean weighted by 1 / their distance to it (a Weiszfeld step toward the geometric median, the
+    body of least mean distance to its members, which is what coverage measures; the plain mean
+    is the one of least squared distance). A centre that loses all its members stays where it was.
+    Measured: 0.5 mm better coverage and 1.5-2.4 mm better precision than the plain means, on the
+    same candidates (docs/results.md, 2026-12-21 17:58)."""
+    weights = cluster_weights(joints, medoids)
+    centres = params.weighted_mean(weights)
+    for _ in range(rounds):
+        with torch.no_grad():
+            centre_joints = body(centres).joints[:, :BODY_JOINTS]
+        distances = pairwise_mpjpe(centre_joints, joints)  # (C, K)
+        nearest = distances.argmin(0)  # (K,)
+        members = nearest[None] == torch.arange(len(medoids), device=joints.device)[:, None]
+        # 1 mm floor: a member on its centre would otherwise take all the weight
+        members = members.float() / distances.clamp_min(1e-3)
+        empty = members.sum(1) == 0
+        members[empty] = weights[empty]
+        weights = members / members.sum(1, keepdim=True)
+        centres = params.weighted_mean(weights)
+    return centres
+
+
 def moved_out(params: BodyParams, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, prior=None):
     """`params` moved out of the object by 50 of `remove_penetration`'s 200 steps (enough for 275
     of the 381 failing cluster means of an evaluation to pass, docs/results.md), with their posed
@@ -285,14 +315,14 @@ def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: tor
                   body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, settings: SampleSettings,
                   prior=None) -> tuple[BodyParams, dict[str, np.ndarray], np.ndarray]:
     """The "centres" selection: each medoid (indices into the K candidates `params`, their `scores`
-    and `joints` (K, 22, 3)) replaced by its cluster's mean body (`cluster_weights`,
-    `BodyParams.weighted_mean`) where that passes the filter's thresholds, if need be after
+    and `joints` (K, 22, 3)) replaced by its cluster's centre (`cluster_centres`: the geometric
+    median, near enough, of the candidates nearest it) where that passes the filter's thresholds, if need be after
     penetration removal (averaging bodies that touch a seat can sink the mean into it, or lift it
     off); elsewhere the medoid stays. A centre stands for its cluster better than any one member:
     the n centres cover the data more closely than the n medoids (docs/results.md, 2026-12-18
     17:02). Returns the C bodies, their scores and (C,) True where a centre replaced its medoid."""
     count = len(medoids)
-    centres = params.weighted_mean(cluster_weights(joints, medoids))
+    centres = cluster_centres(params, joints, medoids, body)
     centre_scores = score_samples(body, centres, obj, state, prior)
     failing = dropped_mask(drop_reasons(centre_scores, settings), count)
     if failing.any():  # the failing means alone; each body is scored once

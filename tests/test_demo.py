@@ -10,7 +10,7 @@ from pathlib import Path
 
 from conftest import run_cli
 
-from chairs_gen.demo import DEMO_OBJECTS
+from chairs_gen.demo import DEMO_OBJECTS, DEMO_OVERSAMPLE
 from chairs_gen.sampling import SampleSettings, default_model_dir
 
 
@@ -28,14 +28,14 @@ def test_demo_writes_a_recording_and_a_summary(tmp_path):
     rrd = tmp_path / "demo.rrd"
     result = run_cli("demo", "--rrd", str(rrd), "--n", "2", "--quiet")
     assert result.returncode == 0, result.stderr
-    defaults = SampleSettings()  # the demo samples as `sample` does by default
-    per_round = math.ceil(2 * defaults.oversample)
+    defaults = SampleSettings()  # the demo samples as `sample` does by default, with its own oversampling
+    per_round = math.ceil(2 * DEMO_OVERSAMPLE)
     rows = [line for line in result.stdout.splitlines() if line.startswith("| ") and "object" not in line]
     assert len(rows) == sum(len(states) for _, _, states in DEMO_OBJECTS)
     for row in rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         drawn, kept = int(cells[2]), int(cells[3])
-        # n x the default oversample a round, another while fewer than 2 have passed, up to the default rounds
+        # n x the demo's oversample a round, another while fewer than 2 have passed, up to the default rounds
         rounds = drawn // per_round
         assert drawn == rounds * per_round and 1 <= rounds <= defaults.max_rounds
         assert 1 <= kept <= 2 and (kept == 2 or rounds == defaults.max_rounds)

@@ -117,6 +117,28 @@ def test_cluster_weights_average_each_medoids_nearest_candidates():
     assert twins[1, 1] > 0 and torch.allclose(twins.sum(1), torch.ones(2))
 
 
+def test_cluster_centres_move_toward_each_clusters_geometric_median(open_body):
+    """Three bodies at x = 0 and one at 0.3 m: their mean stands at 0.075 m, their geometric median
+    (the point of least mean distance) at 0, where three of them are; a fifth body far off is the
+    other cluster, which must not pull the first."""
+    from chairs_gen.body.params import BodyParams
+    from chairs_gen.eval.metrics import pairwise_mpjpe
+    from chairs_gen.sampling import cluster_centres
+
+    params = BodyParams.identity(5)
+    params.transl[:, 0] = torch.tensor([0.0, 0.0, 0.0, 0.3, 5.0])
+    with torch.no_grad():
+        joints = open_body(params).joints[:, :22]
+    plain = cluster_centres(params, joints, [0, 4], open_body, rounds=0)
+    torch.testing.assert_close(plain.transl[:, 0], torch.tensor([0.075, 5.0]))
+    centres = cluster_centres(params, joints, [0, 4], open_body)
+    assert abs(float(centres.transl[0, 0])) < 0.01 and float(centres.transl[1, 0]) == pytest.approx(5.0)
+    with torch.no_grad():
+        moved, mean = (open_body(c).joints[:1, :22] for c in (centres, plain))
+    # the cluster's mean distance to its centre, which coverage measures, is lower than to its mean
+    assert pairwise_mpjpe(moved, joints[:4]).mean() < pairwise_mpjpe(mean, joints[:4]).mean() - 0.02
+
+
 def test_centres_replace_medoids_by_cluster_means_that_pass(trained, open_body):
     from chairs_gen.data.prepared import PreparedDataset
     from chairs_gen.sampling import SampleSettings, load_checkpoint_for_sampling, sample_interactions
@@ -170,7 +192,8 @@ def test_impossible_thresholds_keep_the_best_and_say_so(trained, tmp_path):
     data, checkpoint = trained
     out = tmp_path / "s.npz"
     result = run_cli("sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "2",
-                     "--max-penetration", "0", "--max-contact", "0", "--no-guidance", "--out", str(out), "--quiet")
+                     "--oversample", "3", "--max-penetration", "0", "--max-contact", "0", "--no-guidance", "--out",
+                     str(out), "--quiet")
     assert result.returncode == 0, result.stderr
     assert "no candidate passed the filter; kept the best 2" in result.stderr
     params, scores, metadata = load_samples(out)
@@ -192,8 +215,11 @@ def test_sample_without_filter_keeps_every_draw_and_is_deterministic(trained, tm
     data, checkpoint = trained
     args = ["sample", "--object", f"{data}:stool_0_005", "--checkpoint", str(checkpoint), "--n", "3",
             "--no-filter", "--no-guidance", "--sampler", "ddpm", "--quiet"]
-    assert run_cli(*args, "--out", str(tmp_path / "a.npz")).returncode == 0
-    assert run_cli(*args, "--out", str(tmp_path / "b.npz")).returncode == 0
+    first = run_cli(*args, "--out", str(tmp_path / "a.npz"))
+    assert first.returncode == 0 and "no effect" not in first.stderr
+    # the filter's own options change nothing without it, and the command says so
+    unused = run_cli(*args, "--oversample", "3", "--repair", "--out", str(tmp_path / "b.npz"))
+    assert unused.returncode == 0 and "--oversample, --repair have no effect with --no-filter" in unused.stderr
     a, scores_a, meta = load_samples(tmp_path / "a.npz")
     b, _, _ = load_samples(tmp_path / "b.npz")
     assert a.batch_size == 3 and meta["report"]["drawn"] == 3
