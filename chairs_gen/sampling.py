@@ -62,8 +62,8 @@ class SampleSettings:
     guidance_min_alpha_cumprod: float | None = None
     filter: bool = True
     # with the filter: candidates drawn per kept sample, each round. 12: the centres stand on
-    # twice the draws of 6, for 0.3 cm better coverage and 2-4 mm better precision at twice the
-    # sampling time (docs/results.md, 2026-12-21 17:58)
+    # twice the draws of 6; with `cluster_centres`, coverage 12.36 against 12.75 cm and precision
+    # 9.2 against 9.6 cm over three seeds, at twice the sampling time (docs/results.md, 2026-12-21 17:58)
     oversample: float = 12.0
     # with the filter: while fewer than n have passed, draw another round of as many candidates
     # (another seed), up to this many rounds in all; 1: one round, whatever passes
@@ -280,8 +280,8 @@ def cluster_centres(params: BodyParams, joints: torch.Tensor, medoids: list[int]
     mean weighted by 1 / their distance to it (a Weiszfeld step toward the geometric median, the
     body of least mean distance to its members, which is what coverage measures; the plain mean
     is the one of least squared distance). A centre that loses all its members stays where it was.
-    Measured: 0.5 mm better coverage and 1.5-2.4 mm better precision than the plain means, on the
-    same candidates (docs/results.md, 2026-12-21 17:58)."""
+    Measured: 0.5-0.6 mm better coverage and 1.4-2.4 mm better precision than the plain means, on
+    the same candidates (docs/results.md, 2026-12-21 17:58)."""
     weights = cluster_weights(joints, medoids)
     centres = params.weighted_mean(weights)
     for _ in range(rounds):
