@@ -210,16 +210,18 @@ def _load_sample_object(args):
     return obj, obj.state(parse_state_args(args.state))
 
 
-# `sample`'s options that only the filter reads (argparse dest -> flag)
-FILTER_ONLY_OPTIONS = {"oversample": "--oversample", "max_rounds": "--max-rounds", "selection": "--selection",
-                       "repair": "--repair", "max_penetration": "--max-penetration", "max_contact": "--max-contact",
-                       "max_prior_score": "--max-prior-score"}
+# `sample`'s options that only the filter reads: SampleSettings fields, each its own --flag
+FILTER_ONLY_OPTIONS = ("oversample", "max_rounds", "selection", "repair", "max_penetration", "max_contact",
+                       "max_prior_score")
 
 
 def _warn_unused_filter_options(args) -> None:
     """With --no-filter, a filter option set away from its default would be silently ignored: say so."""
-    parser_defaults = build_parser().parse_args(["sample", "--object", "x"])
-    given = [flag for dest, flag in FILTER_ONLY_OPTIONS.items() if getattr(args, dest) != getattr(parser_defaults, dest)]
+    from chairs_gen.sampling import SampleSettings
+
+    defaults = SampleSettings()  # where the parser takes these options' defaults from
+    given = ["--" + name.replace("_", "-") for name in FILTER_ONLY_OPTIONS
+             if getattr(args, name) != getattr(defaults, name)]
     if given:
         warnings.warn(f"{', '.join(given)} {'has' if len(given) == 1 else 'have'} no effect with --no-filter",
                       ChairsGenWarning)

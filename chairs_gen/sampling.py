@@ -280,8 +280,8 @@ def cluster_centres(params: BodyParams, joints: torch.Tensor, medoids: list[int]
     mean weighted by 1 / their distance to it (a Weiszfeld step toward the geometric median, the
     body of least mean distance to its members, which is what coverage measures; the plain mean
     is the one of least squared distance). A centre that loses all its members stays where it was.
-    Measured: 0.5-0.6 mm better coverage and 1.4-2.4 mm better precision than the plain means, on
-    the same candidates (docs/results.md, 2026-12-21 17:58)."""
+    Measured: 0.1-0.6 mm better coverage and 0.4-2.4 mm better precision than the plain means, on
+    the same candidates, in three replays (docs/results.md, 2026-12-21 17:58)."""
     weights = cluster_weights(joints, medoids)
     centres = params.weighted_mean(weights)
     for _ in range(rounds):
