@@ -8,7 +8,8 @@ states and seeds), one round of `--oversample` candidates per kept sample, unfil
 draw's candidates are kept by:
 - best: the best ranked of those that pass the filter's thresholds (`--selection best`, one round);
 - diverse (the filter's, one round): `sampling.covering_selection` of those that pass, covering all
-  drawn, as `sample_interactions` chooses with `--selection diverse`;
+  drawn (each counting by `sampling.candidate_weights`), as `sample_interactions` chooses with
+  `--selection diverse`;
 - centres (the default, one round): those medoids replaced by their clusters' centres where
   these pass (`sampling.centre_bodies`);
 - diverse, no filter: the same, choosing from all;
@@ -43,12 +44,13 @@ def choose(joints, scores, dropped, count: int, truth) -> dict[str, list[int]]:
     `dropped` (K,) failed the filter."""
     import numpy as np
 
-    from chairs_gen.sampling import covering_selection, kept_candidates
+    from chairs_gen.sampling import SampleSettings, candidate_weights, covering_selection, kept_candidates
 
     passed = [i for i in range(len(joints)) if not dropped[i]]
+    weights = candidate_weights(scores, SampleSettings().prior_weight)  # as the filter weighs them
     return {CHOICES[0]: kept_candidates(joints, scores, dropped, count, "best"),
-            CHOICES[1]: kept_candidates(joints, scores, dropped, count, "diverse"),
-            CHOICES[2]: kept_candidates(joints, scores, np.zeros(len(joints), dtype=bool), count, "diverse"),
+            CHOICES[1]: kept_candidates(joints, scores, dropped, count, "diverse", weights),
+            CHOICES[2]: kept_candidates(joints, scores, np.zeros(len(joints), dtype=bool), count, "diverse", weights),
             CHOICES[3]: covering_selection(joints, count, choices=passed, targets=truth) if passed else [],
             CHOICES[4]: covering_selection(joints, count, targets=truth)}
 

@@ -211,8 +211,8 @@ def _load_sample_object(args):
 
 
 # `sample`'s options that only the filter reads: SampleSettings fields, each its own --flag
-FILTER_ONLY_OPTIONS = ("oversample", "max_rounds", "selection", "repair", "max_penetration", "max_contact",
-                       "max_prior_score")
+FILTER_ONLY_OPTIONS = ("oversample", "max_rounds", "selection", "prior_weight", "repair", "max_penetration",
+                       "max_contact", "max_prior_score")
 
 
 def _warn_unused_filter_options(args) -> None:
@@ -245,7 +245,8 @@ def cmd_sample(args) -> int:
                               filter=args.filter, oversample=args.oversample, max_rounds=args.max_rounds,
                               max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
-                              max_prior_score=args.max_prior_score, selection=args.selection, repair=args.repair,
+                              max_prior_score=args.max_prior_score, selection=args.selection,
+                              prior_weight=args.prior_weight, repair=args.repair,
                               refine=args.refine,
                               seed=args.seed, trajectory=args.trajectory).for_model(model)
     say = (lambda message: None) if args.quiet else (lambda message: print(message, file=sys.stderr))
@@ -544,6 +545,9 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                              "--n replaced by the centre of the candidates nearest it (their mean, moved toward their "
                              "geometric median), moved out of the object, where that passes the filter (nearer the "
                              "data's poses)")
+    parser.add_argument("--prior-weight", type=_non_negative_float, default=defaults.prior_weight,
+                        help="with a prior, 'diverse' and 'centres' count each candidate exp(-this x its prior "
+                             "score) times, leaning toward the data-like ones (0: all alike; default %(default)g)")
     parser.add_argument("--repair", action="store_true", default=defaults.repair,
                         help="move the candidates that the filter would drop for penetration out of the object "
                              "(50 steps of penetration removal) and keep them in the pool where they then pass")
@@ -571,7 +575,7 @@ def _sampling_options(args) -> dict:
 def _filter_options(args) -> dict:
     """What `_filter_selection_arguments` parsed, as `evaluate`'s `filter_options`."""
     return {"selection": args.selection, "oversample": args.oversample, "max_rounds": args.max_rounds,
-            "repair": args.repair}
+            "prior_weight": args.prior_weight, "repair": args.repair}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -79,6 +79,12 @@ class SampleSettings:
     # nearest it, where that centre passes the filter (`centre_bodies`): nearer the data's poses
     # than the diverse n in five paired measurements (docs/results.md, 2026-12-18)
     selection: str = "centres"
+    # with a prior, "diverse" and "centres" weigh each candidate by exp(-prior_weight * its prior
+    # score) in what they cover and average: the kept poses stand for the data-like part of what was
+    # drawn rather than for all of it alike; 0: every candidate alike. 0.25: precision 8.8 against
+    # 9.3 cm, coverage as good or better, and the spread (APD) nearer the data's, 1.0x against 1.05-1.07x
+    # (0.5: 0.92-0.97x), on the same draws (docs/results.md, 2026-12-21 21:00)
+    prior_weight: float = 0.25
     # with the filter: candidates dropped for penetration are moved out of the object
     # (`repair_candidates`) and kept in the pool where they then pass, instead of being lost
     repair: bool = False
@@ -98,7 +104,7 @@ class SampleSettings:
                                  f"{self.max_rounds}")
         thresholds = {"--max-penetration": self.max_penetration, "max_body_penetration": self.max_body_penetration,
                       "--max-contact": self.max_contact, "--max-prior-score": self.max_prior_score,
-                      "--guidance-scale": self.guidance_scale}
+                      "--guidance-scale": self.guidance_scale, "--prior-weight": self.prior_weight}
         for name, value in thresholds.items():
             if value is not None and not (math.isfinite(value) and value >= 0):
                 raise ChairsGenError(f"{name} must be a finite number >= 0, got {value}")
@@ -227,17 +233,20 @@ def ranking_key(scores: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def covering_selection(joints: torch.Tensor, n: int, choices: list[int] | None = None,
-                       targets: torch.Tensor | None = None) -> list[int]:
+                       targets: torch.Tensor | None = None, weights: torch.Tensor | None = None) -> list[int]:
     """`n` indices, from `choices` (default: all), into `joints` (K, 22, 3), chosen greedily so that
     the mean over all K of the MPJPE to the nearest chosen one is smallest (greedy k-medoids): the
     kept poses then stand for the whole of what was drawn, spread over it in proportion to its
     density and without the outliers a farthest-point choice picks first. The objective is the
     coverage metric (`eval.metrics`) with the candidates in place of the ground truth. `targets`
     (L, 22, 3): cover these instead of `joints` (with the ground truth: the best any choice from
-    the candidates could do, `benchmarks/selection_bound.py`)."""
+    the candidates could do, `benchmarks/selection_bound.py`). `weights` (K,) or (L,): each pose to
+    cover counts this much in the mean (default: each alike)."""
     choices = list(range(len(joints))) if choices is None else list(choices)
     targets = joints if targets is None else targets
     distances = pairwise_mpjpe(targets, joints[choices])  # (poses to cover, C choices)
+    if weights is not None:  # a pose's weight scales its distances, so its share of every total
+        distances = distances * weights.to(distances)[:, None]
     nearest = torch.full_like(distances[:, 0], float("inf"))  # on the joints' device and dtype
     chosen: list[int] = []  # positions in `choices`
     while len(chosen) < min(n, len(choices)):
@@ -249,53 +258,74 @@ def covering_selection(joints: torch.Tensor, n: int, choices: list[int] | None =
     return [choices[i] for i in chosen]
 
 
+def candidate_weights(scores: dict[str, np.ndarray], prior_weight: float) -> torch.Tensor | None:
+    """(K,) exp(-prior_weight * prior score) per candidate, how much each counts in the diverse and
+    centres selections: the prior's score (||mu||) is lowest for the interactions most like its
+    training data, so the kept poses lean toward those; None (all alike) without a prior or at 0."""
+    if "prior_score" not in scores or prior_weight == 0:
+        return None
+    score = torch.as_tensor(scores["prior_score"], dtype=torch.float64)
+    # relative to the lowest score, floored: only ratios matter, and none may underflow to 0
+    return torch.exp(-prior_weight * (score - score.min())).clamp_min(1e-12).float()
+
+
 def kept_candidates(joints: torch.Tensor, scores: dict[str, np.ndarray], dropped: np.ndarray, n: int,
-                    selection: str) -> list[int]:
+                    selection: str, weights: torch.Tensor | None = None) -> list[int]:
     """Which `n` of the candidates (joints (K, 22, 3), their scores) the filter keeps, of those not
     `dropped`, in ranked order (`ranking_key`): "best", the n best; "diverse" (and "centres", whose
     `centre_bodies` starts from these), the n that
     `covering_selection` picks to stand for every candidate, the dropped ones included: the kept
     poses then follow the model's distribution rather than the part of it the filter favours
-    (measured better in coverage, precision and prior score than covering the passed alone)."""
+    (measured better in coverage, precision and prior score than covering the passed alone), each
+    candidate counting by its `weights` (`candidate_weights`)."""
     ranked = [int(i) for i in np.argsort(ranking_key(scores), kind="stable") if not dropped[i]]
     if selection in ("diverse", "centres") and len(ranked) > n:
-        return covering_selection(joints, n, choices=ranked)
+        return covering_selection(joints, n, choices=ranked, weights=weights)
     return ranked[:n]
 
 
-def cluster_weights(joints: torch.Tensor, medoids: list[int]) -> torch.Tensor:
-    """(C, K) weights over the K candidates (joints (K, 22, 3)) for each of the C `medoids`: even
-    over the candidates whose nearest medoid (MPJPE) it is, so each row averages its cluster."""
-    nearest = pairwise_mpjpe(joints, joints[medoids]).argmin(1)  # (K,)
-    members = (nearest[None] == torch.arange(len(medoids), device=joints.device)[:, None]).float()
+def cluster_members(distances: torch.Tensor) -> torch.Tensor:
+    """(C, K) 1.0 where centre c is candidate k's nearest, from `distances` (C, K)."""
+    nearest = distances.argmin(0)  # (K,)
+    return (nearest[None] == torch.arange(len(distances), device=distances.device)[:, None]).float()
+
+
+def cluster_weights(joints: torch.Tensor, medoids: list[int], weights: torch.Tensor | None = None) -> torch.Tensor:
+    """(C, K) weights over the K candidates (joints (K, 22, 3)) for each of the C `medoids`: over
+    the candidates whose nearest medoid (MPJPE) it is, in proportion to their `weights` (K,)
+    (default: even), so each row averages its cluster."""
+    members = cluster_members(pairwise_mpjpe(joints[medoids], joints))
     members[torch.arange(len(medoids), device=joints.device), medoids] = 1.0  # its own cluster's, even when tied
+    if weights is not None:
+        members = members * weights.to(members)[None]
     return members / members.sum(1, keepdim=True)
 
 
 def cluster_centres(params: BodyParams, joints: torch.Tensor, medoids: list[int], body: BodyModel,
-                    rounds: int = 3) -> BodyParams:
+                    rounds: int = 3, weights: torch.Tensor | None = None) -> BodyParams:
     """C cluster centres over the K candidates `params` (their `joints` (K, 22, 3)), started at
     the mean bodies of the `medoids`' clusters (`cluster_weights`) and moved by `rounds` rounds of
     k-medians: each candidate goes to its nearest centre (MPJPE) and each centre to its members'
     mean weighted by 1 / their distance to it (a Weiszfeld step toward the geometric median, the
     body of least mean distance to its members, which is what coverage measures; the plain mean
     is the one of least squared distance). A centre that loses all its members stays where it was.
+    `weights` (K,): how much each candidate counts (`candidate_weights`; default: each alike).
     Measured: 0.1-0.6 mm better coverage and 0.4-2.4 mm better precision than the plain means, on
     the same candidates, in three replays (docs/results.md, 2026-12-21 17:58)."""
-    weights = cluster_weights(joints, medoids)
-    centres = params.weighted_mean(weights)
+    mean_weights = cluster_weights(joints, medoids, weights)
+    centres = params.weighted_mean(mean_weights)
     for _ in range(rounds):
         with torch.no_grad():
             centre_joints = body(centres).joints[:, :BODY_JOINTS]
         distances = pairwise_mpjpe(centre_joints, joints)  # (C, K)
-        nearest = distances.argmin(0)  # (K,)
-        members = nearest[None] == torch.arange(len(medoids), device=joints.device)[:, None]
         # 1 mm floor: a member on its centre would otherwise take all the weight
-        members = members.float() / distances.clamp_min(1e-3)
+        members = cluster_members(distances) / distances.clamp_min(1e-3)
+        if weights is not None:
+            members = members * weights.to(members)[None]
         empty = members.sum(1) == 0
-        members[empty] = weights[empty]
-        weights = members / members.sum(1, keepdim=True)
-        centres = params.weighted_mean(weights)
+        members[empty] = mean_weights[empty]
+        mean_weights = members / members.sum(1, keepdim=True)
+        centres = params.weighted_mean(mean_weights)
     return centres
 
 
@@ -322,7 +352,8 @@ def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: tor
     the n centres cover the data more closely than the n medoids (docs/results.md, 2026-12-18
     17:02). Returns the C bodies, their scores and (C,) True where a centre replaced its medoid."""
     count = len(medoids)
-    centres = cluster_centres(params, joints, medoids, body)
+    centres = cluster_centres(params, joints, medoids, body,
+                              weights=candidate_weights(scores, settings.prior_weight))
     centre_scores = score_samples(body, centres, obj, state, prior)
     failing = dropped_mask(drop_reasons(centre_scores, settings), count)
     if failing.any():  # the failing means alone; each body is scored once
@@ -456,7 +487,8 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     reasons = drop_reasons(scores, settings) if settings.filter else {}
     dropped = dropped_mask(reasons, drawn)
     joints = drawn_all.joints[:, :BODY_JOINTS]
-    order = kept_candidates(joints, scores, dropped, settings.n, settings.selection)
+    order = kept_candidates(joints, scores, dropped, settings.n, settings.selection,
+                            candidate_weights(scores, settings.prior_weight))
     fallback = not order  # nothing passed: keep the best anyway, and say so
     if fallback:
         order = kept_candidates(joints, scores, np.zeros(drawn, dtype=bool), settings.n, "best")

@@ -134,6 +134,8 @@ def test_a_bad_temperature_is_a_one_line_error(option, value):
     (["sample", "--object", "x", "--guidance-scale", "nan"], "--guidance-scale: must be a finite number >= 0"),
     (["sample", "--object", "x", "--oversample", "0.5"], "--oversample: must be a finite number >= 1, got 0.5"),
     (["sample", "--object", "x", "--max-rounds", "0"], "--max-rounds: must be positive, got 0"),
+    (["evaluate", "--checkpoint", "c", "--data", "d", "--prior-weight", "-0.5"],
+     "--prior-weight: must be a finite number >= 0, got -0.5"),
     (["body", "view", "p.npz", "--rrd", "x.rrd", "--spacing", "nan"], "--spacing: must be a finite number, got nan"),
 ])
 def test_bad_numbers_are_argument_errors(command, message, capsys):

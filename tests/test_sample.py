@@ -15,7 +15,7 @@ import torch
 from conftest import run_cli
 from tiny_data import write_tiny_dataset
 
-from chairs_gen.sampling import covering_selection, load_samples, ranking_key
+from chairs_gen.sampling import SampleSettings, covering_selection, load_samples, ranking_key
 from chairs_gen.train import run_training
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -101,6 +101,32 @@ def test_covering_selection_picks_medoids_not_outliers():
     assert covering_selection(candidates, 1) in ([1], [2])  # 0.5 and 1 m tie covering the candidates themselves
 
 
+def test_weighted_covering_selection_is_the_weighted_medoid():
+    # five poses at 0 counting 0.1 each, three at 1 m counting 1 each: one pick covers the weighted
+    # total best from 1 m (5 x 0.1 x 1 = 0.5 m, against 3 x 1 = 3 m from 0); unweighted, from 0
+    poses = _poses_at([[0, 0, 0]] * 5 + [[1, 0, 0]] * 3)
+    weights = torch.tensor([0.1] * 5 + [1.0] * 3)
+    assert covering_selection(poses, 1)[0] < 5
+    assert covering_selection(poses, 1, weights=weights)[0] >= 5
+    assert covering_selection(poses, 1, weights=torch.ones(8)) == covering_selection(poses, 1)
+    # the weights are the poses to cover's: covering targets at 0 and 1 m from choices at 0.2 and
+    # 0.9 m, the target at 0 counting 4 times picks 0.2 m (4 x 0.2 + 0.8 against 4 x 0.9 + 0.1)
+    candidates, targets = _poses_at([[0.2, 0, 0], [0.9, 0, 0]]), _poses_at([[0, 0, 0], [1, 0, 0]])
+    assert covering_selection(candidates, 1, targets=targets, weights=torch.tensor([4.0, 1.0])) == [0]
+    assert covering_selection(candidates, 1, targets=targets, weights=torch.tensor([1.0, 4.0])) == [1]
+
+
+def test_candidate_weights_follow_the_prior_score():
+    from chairs_gen.sampling import candidate_weights
+
+    scores = {"prior_score": np.array([0.0, 1.0, 3.0, 2000.0])}
+    weights = candidate_weights(scores, 0.5)
+    # only ratios matter: exp(-0.5 x the difference in score), and the far outlier stays above 0
+    torch.testing.assert_close(weights[1:3] / weights[0], torch.tensor([np.exp(-0.5), np.exp(-1.5)]).float())
+    assert 0 < float(weights[3]) < 1e-6
+    assert candidate_weights(scores, 0.0) is None and candidate_weights({"contact": np.zeros(4)}, 0.5) is None
+
+
 def test_cluster_weights_average_each_medoids_nearest_candidates():
     from chairs_gen.sampling import cluster_weights
 
@@ -137,6 +163,13 @@ def test_cluster_centres_move_toward_each_clusters_geometric_median(open_body):
         moved, mean = (open_body(c).joints[:1, :22] for c in (centres, plain))
     # the cluster's mean distance to its centre, which coverage measures, is lower than to its mean
     assert pairwise_mpjpe(moved, joints[:4]).mean() < pairwise_mpjpe(mean, joints[:4]).mean() - 0.02
+    # weighted: the body at 0.3 m counting more than the three at 0 together is their weighted
+    # geometric median, and their weighted mean (0.1 x 3 x 0 + 1 x 0.3) / 1.3 stands at 0.23 m
+    weights = torch.tensor([0.1, 0.1, 0.1, 1.0, 1.0])
+    plain = cluster_centres(params, joints, [0, 4], open_body, rounds=0, weights=weights)
+    torch.testing.assert_close(plain.transl[:, 0], torch.tensor([0.3 / 1.3, 5.0]))
+    weighted = cluster_centres(params, joints, [0, 4], open_body, weights=weights)
+    assert abs(float(weighted.transl[0, 0]) - 0.3) < 0.01
 
 
 def test_centres_replace_medoids_by_cluster_means_that_pass(trained, open_body):
@@ -501,7 +534,8 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
                      "--quiet")
     assert result.returncode == 0, result.stderr
     report = __import__("json").loads(out.read_text())
-    assert report["filter_options"] == {"selection": "diverse", "oversample": 4.0, "max_rounds": 4, "repair": False}
+    assert report["filter_options"] == {"selection": "diverse", "oversample": 4.0, "max_rounds": 4,
+                                        "prior_weight": SampleSettings().prior_weight, "repair": False}
     plain = report["variants"]["plain"]
     assert plain["overall"]["samples"] == 2 * len(report["objects"])  # no filter: every draw counts
     assert 0.0 <= plain["overall"]["plausible_rate"] <= 1.0
@@ -540,7 +574,8 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     expected = sum(r["penetration_depth_mm"] * r["samples"] for r in rows) / sum(r["samples"] for r in rows)
     assert a["variants"]["plain"]["articulated"]["penetration_depth_mm"] == pytest.approx(expected)
     assert a["variants"]["plain"]["articulated"]["samples"] == 4
-    assert a["filter_options"] == {"selection": "diverse", "oversample": 3.0, "max_rounds": 4, "repair": False}
+    assert a["filter_options"] == {"selection": "diverse", "oversample": 3.0, "max_rounds": 4,
+                                   "prior_weight": SampleSettings().prior_weight, "repair": False}
     assert a["sampling_options"] == {"temperature": 0.8, "translation_temperature": 1.0}
     filtered = a["variants"]["filtered"]
     # the prior scored what the filter kept: its score is a column, the mean of the kept samples' scores
