@@ -215,16 +215,22 @@ FILTER_ONLY_OPTIONS = ("oversample", "max_rounds", "selection", "prior_weight", 
                        "max_contact", "max_prior_score")
 
 
-def _warn_unused_filter_options(args) -> None:
-    """With --no-filter, a filter option set away from its default would be silently ignored: say so."""
+def _warn_unused_filter_options(args, without: str) -> None:
+    """Where nothing is filtered, a filter option set away from its default would be silently
+    ignored: say so. `without`: what leaves the filter off ("with --no-filter")."""
     from chairs_gen.sampling import SampleSettings
 
     defaults = SampleSettings()  # where the parser takes these options' defaults from
     given = ["--" + name.replace("_", "-") for name in FILTER_ONLY_OPTIONS
-             if getattr(args, name) != getattr(defaults, name)]
+             if hasattr(args, name) and getattr(args, name) != getattr(defaults, name)]
     if given:
-        warnings.warn(f"{', '.join(given)} {'has' if len(given) == 1 else 'have'} no effect with --no-filter",
+        warnings.warn(f"{', '.join(given)} {'has' if len(given) == 1 else 'have'} no effect {without}",
                       ChairsGenWarning)
+
+
+def _warn_filter_options_without_filtered_variant(args) -> None:
+    if not any("filtered" in variant for variant in args.variant):
+        _warn_unused_filter_options(args, "without a filtered --variant")
 
 
 def cmd_sample(args) -> int:
@@ -234,7 +240,7 @@ def cmd_sample(args) -> int:
         warnings.warn("--trajectory logs the denoising steps to the recording; without --rrd there is none",
                       ChairsGenWarning)
     if not args.filter:
-        _warn_unused_filter_options(args)
+        _warn_unused_filter_options(args, "with --no-filter")
     obj, state = _load_sample_object(args)
     models = load_sampling_models(args.checkpoint, args.prior, args.body, use_prior=args.filter)
     model, num_points, body, prior = models.model, models.num_points, models.body, models.prior
@@ -326,6 +332,7 @@ def cmd_evaluate(args) -> int:
         return _evaluate_prior(args)
     if args.plausible_negatives:
         raise ChairsGenError("--plausible-negatives measures an interaction prior; this checkpoint is a diffusion model")
+    _warn_filter_options_without_filtered_variant(args)
     with tqdm(desc="evaluate", unit="set", disable=args.quiet) as bar:  # closed (its line ended) on an error too
         result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
                           prior=args.prior, seed=args.seed, progress=lambda _: bar.update(),
@@ -385,6 +392,7 @@ def cmd_compare(args) -> int:
         if not sep or not name or not path:
             raise ChairsGenError(f"--run {item!r}: expected NAME=CHECKPOINT")
         runs[name] = path
+    _warn_filter_options_without_filtered_variant(args)
     with tqdm(desc="compare", unit="set", disable=args.quiet) as bar:
         compare(runs, args.data, args.out, split=args.split, n=args.n, variants=args.variant, seed=args.seed,
                 progress=lambda _: bar.update(), prior=args.prior, filter_options=_filter_options(args),

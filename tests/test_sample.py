@@ -532,7 +532,11 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     result = run_cli("evaluate", "--checkpoint", str(checkpoint), "--data", str(data), "--n", "2",
                      "--variant", "plain", "filtered", "--selection", "diverse", "--oversample", "4", "--json", str(out),
                      "--quiet")
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 0 and "no effect" not in result.stderr, result.stderr
+    # no filtered variant: the filter's options change nothing, and the command says so
+    unused = run_cli("evaluate", "--checkpoint", str(checkpoint), "--data", str(data), "--n", "1",
+                     "--variant", "plain", "--oversample", "4", "--quiet")
+    assert unused.returncode == 0 and "--oversample has no effect without a filtered --variant" in unused.stderr
     report = __import__("json").loads(out.read_text())
     assert report["filter_options"] == {"selection": "diverse", "oversample": 4.0, "max_rounds": 4,
                                         "prior_weight": SampleSettings().prior_weight, "repair": False}
