@@ -183,7 +183,7 @@ def prior_scores(prior, body: BodyModel, vertices: torch.Tensor, joints: torch.T
     for start in range(0, len(vertices), chunk):
         part = slice(start, start + chunk)
         grids = voxelize(vertices[part], body.faces, joints[part, 0], params.global_orient[part],
-                         (surface.points, surface.normals), resolutions)
+                         (surface.points, surface.normals), resolutions, object_resolutions=resolutions[:1])
         with torch.no_grad():
             scores.append(prior.score(grids.object[resolutions[0]][:, None].float(),
                                       [grids.body[r][:, None].float() for r in resolutions]))

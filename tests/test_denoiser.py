@@ -340,3 +340,29 @@ def test_object_extent_starts_as_the_identity_and_then_reads_the_bounding_box():
         # a dropped condition ignores the box as it ignores the object tokens
         drop = torch.ones(BATCH, dtype=torch.bool)
         torch.testing.assert_close(boxed(x_t, t, wider, drop_condition=drop), boxed(x_t, t, condition, drop_condition=drop))
+
+
+@pytest.mark.parametrize("extent", [False, True])
+def test_an_encoded_condition_gives_the_same_noise_at_every_step(extent):
+    """A sampling run encodes its condition once (`PoseDenoiser.encode`); each step's prediction
+    from it must be the one from the condition itself, the drop and the extent included."""
+    torch.manual_seed(0)
+    model = ungated(pose_model(tokenizer(), use_object_extent=extent)).eval()
+    if extent:
+        with torch.no_grad():
+            model.extent_mlp[-1].weight.normal_(std=0.5)
+    condition = make_condition(7)
+    drop = torch.tensor([False, True, False, True])
+    with torch.no_grad():
+        encoded, encoded_dropped = model.encode(condition), model.encode(condition, drop)
+        for seed in range(3):  # steps with other x_t and t read the same encoding
+            x_t, t = inputs(model, seed)
+            direct = model(x_t, t, condition)
+            torch.testing.assert_close(model(x_t, t, encoded), direct, atol=0, rtol=0)
+            torch.testing.assert_close(model(x_t, t, encoded_dropped), model(x_t, t, condition, drop_condition=drop),
+                                       atol=0, rtol=0)
+        assert (model(x_t, t, encoded_dropped) - direct).abs().amax((1, 2))[drop].min() > 1e-4
+    with pytest.raises(ValueError, match="drop"):
+        model(x_t, t, encoded, drop_condition=True)
+    with pytest.raises(ValueError, match="batch"):
+        model(x_t[:2], t[:2], encoded)

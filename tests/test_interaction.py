@@ -53,6 +53,20 @@ def test_voxels_agree_with_an_exact_inside_test(open_body, chair, resolution):
     assert abs(volume - body_mesh.volume) < 0.15 * body_mesh.volume
 
 
+def test_object_voxels_at_fewer_resolutions_are_the_same_grids(open_body, chair):
+    """`object_resolutions` (the prior's scoring asks only for its top grid) leaves out the other
+    object grids and changes none it computes, nor the body's."""
+    params = sitting_params(open_body, chair)
+    out = open_body(params)
+    surface = chair.surface_points(chair.default_state, 30000, seed=0)
+    args = (out.vertices, open_body.faces, out.joints[:, 0], params.global_orient, surface, (32, 16))
+    every = voxelize(*args)
+    top = voxelize(*args, object_resolutions=(32,))
+    assert set(every.object) == {32, 16} and set(top.object) == {32}
+    assert torch.equal(top.object[32], every.object[32]) and top.object[32].any()
+    assert all(torch.equal(top.body[r], every.body[r]) for r in (32, 16))
+
+
 def test_fill_enclosed_is_scipys_fill_holes():
     from scipy import ndimage
 

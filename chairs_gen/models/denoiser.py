@@ -48,7 +48,7 @@ from chairs_gen.objects.articulated import JOINT_TYPE_CODES
 
 __all__ = [
     "NO_INTERACTION", "Condition", "ConditionEncoder", "timestep_embedding",
-    "DenoiserConfig", "PoseDenoiser",
+    "DenoiserConfig", "EncodedCondition", "PoseDenoiser",
     "SceneDiffuserConfig", "SceneDiffuserDenoiser",
 ]
 
@@ -200,10 +200,14 @@ class Attention(nn.Module):
         self.out = nn.Linear(heads * head_dim, width)
         self.dropout = nn.Dropout(dropout)
 
-    def forward(self, x: Tensor, context: Tensor | None = None, mask: Tensor | None = None) -> Tensor:
-        context = x if context is None else context
+    def forward(self, x: Tensor, context: Tensor | None = None, mask: Tensor | None = None,
+                key_value: Tensor | None = None) -> Tensor:
+        """`key_value`: `self.key_value(context)` when the caller has it already (then `context`
+        is not read)."""
+        if key_value is None:
+            key_value = self.key_value(x if context is None else context)
         q = rearrange(self.query(x), "b t (h d) -> b h t d", h=self.heads)
-        k, v = rearrange(self.key_value(context), "b l (two h d) -> two b h l d", two=2, h=self.heads)
+        k, v = rearrange(key_value, "b l (two h d) -> two b h l d", two=2, h=self.heads)
         attn_mask = None if mask is None else mask[:, None, None, :]  # broadcast over heads and queries
         y = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)
         return self.dropout(self.out(rearrange(y, "b h t d -> b t (h d)")))
@@ -295,13 +299,15 @@ class ConditionEncoder(nn.Module):
         return torch.cat(parts, 1), torch.cat(masks, 1)
 
 
-def _check_inputs(x_t: Tensor, t: Tensor, condition: Condition, num_tokens: int, token_dim: int) -> None:
+def _check_inputs(x_t: Tensor, t: Tensor, condition, num_tokens: int, token_dim: int,
+                  condition_types: tuple[type, ...] = (Condition,)) -> None:
     if x_t.ndim != 3 or tuple(x_t.shape[1:]) != (num_tokens, token_dim):
         raise ValueError(f"x_t must be (B, {num_tokens}, {token_dim}), got {tuple(x_t.shape)}")
     if tuple(t.shape) != (x_t.shape[0],):
         raise ValueError(f"t must have shape ({x_t.shape[0]},), got {tuple(t.shape)}")
-    if not isinstance(condition, Condition):
-        raise TypeError(f"condition must be a Condition, got {type(condition).__name__}")
+    if not isinstance(condition, condition_types):
+        names = " or ".join(kind.__name__ for kind in condition_types)
+        raise TypeError(f"condition must be a {names}, got {type(condition).__name__}")
     if condition.batch_size != x_t.shape[0]:
         raise ValueError(f"the condition has batch {condition.batch_size}, x_t has {x_t.shape[0]} "
                          "(expand the condition to one entry per sample)")
@@ -413,13 +419,33 @@ class DenoiserBlock(nn.Module):
         # shift, scale, gate for each of the three sublayers
         self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 9 * width))
 
-    def forward(self, h: Tensor, time: Tensor, context: Tensor, context_mask: Tensor) -> Tensor:
+    def forward(self, h: Tensor, time: Tensor, context_key_value: Tensor, context_mask: Tensor) -> Tensor:
+        """`context_key_value`: `self.cross_attention.key_value` of the context tokens
+        (`PoseDenoiser.encode`)."""
         (shift_s, scale_s, gate_s, shift_c, scale_c, gate_c,
          shift_m, scale_m, gate_m) = self.modulation(time)[:, None].chunk(9, dim=-1)
         h = h + gate_s * self.self_attention(_modulate(self.norm_self(h), shift_s, scale_s))
-        h = h + gate_c * self.cross_attention(_modulate(self.norm_cross(h), shift_c, scale_c), context, context_mask)
+        h = h + gate_c * self.cross_attention(_modulate(self.norm_cross(h), shift_c, scale_c), mask=context_mask,
+                                              key_value=context_key_value)
         h = h + gate_m * self.mlp(_modulate(self.norm_mlp(h), shift_m, scale_m))
         return h
+
+
+@dataclass
+class EncodedCondition:
+    """A condition as `PoseDenoiser.encode` leaves it: what the network reads of it at every step,
+    none of which depends on x_t or t. A sampler's run encodes its condition once and passes this
+    in its place (`PoseDiffusion.sample`): the context tokens' keys and values are about a third of
+    the network's work at each step, since there are three times as many context tokens as body
+    tokens."""
+
+    key_values: list[Tensor]  # per block: (B, L, 2 * width), its cross-attention's keys and values
+    mask: Tensor  # (B, L) bool: True where a context token may be attended
+    extent: Tensor | None  # (B, width): the object-extent embedding, None without `use_object_extent`
+
+    @property
+    def batch_size(self) -> int:
+        return self.mask.shape[0]
 
 
 class PoseDenoiser(nn.Module):
@@ -482,19 +508,34 @@ class PoseDenoiser(nn.Module):
         elif isinstance(module, nn.Embedding):
             nn.init.normal_(module.weight, std=0.02)
 
-    def forward(self, x_t: Tensor, t: Tensor, condition: Condition, drop_condition: bool | Tensor = False) -> Tensor:
+    def encode(self, condition: Condition, drop_condition: bool | Tensor = False) -> EncodedCondition:
+        """What every step reads of `condition` (with `drop_condition` applied), computed once."""
+        drop = _drop_mask(drop_condition, condition.batch_size, condition.object_tokens.device)
+        context, mask = self.condition_encoder(condition, drop)
+        context = self.context_norm(context)
+        extent = (None if self.extent_mlp is None
+                  else self.extent_mlp(torch.where(drop[:, None], 0, object_extent(condition))))
+        return EncodedCondition([block.cross_attention.key_value(context) for block in self.blocks], mask, extent)
+
+    def forward(self, x_t: Tensor, t: Tensor, condition: Condition | EncodedCondition,
+                drop_condition: bool | Tensor = False) -> Tensor:
+        """`condition`: a `Condition`, or `encode`'s result for it (whose drop is already applied,
+        so `drop_condition` must then be left False)."""
         config = self.config
-        _check_inputs(x_t, t, condition, config.num_tokens, config.token_dim)
-        drop = _drop_mask(drop_condition, x_t.shape[0], x_t.device)
+        _check_inputs(x_t, t, condition, config.num_tokens, config.token_dim, (Condition, EncodedCondition))
+        if isinstance(condition, EncodedCondition):
+            if not (drop_condition is False):
+                raise ValueError("an EncodedCondition has its drop applied already: encode it with drop_condition")
+            encoded = condition
+        else:
+            encoded = self.encode(condition, drop_condition)
         x = torch.where(self.valid, x_t, 0)  # padded entries hold only noise
         h = self.input_proj(x) + self.token_embedding
         time = self.time_mlp(timestep_embedding(t, config.width))
-        if self.extent_mlp is not None:
-            time = time + self.extent_mlp(torch.where(drop[:, None], 0, object_extent(condition)))
-        context, context_mask = self.condition_encoder(condition, drop)
-        context = self.context_norm(context)
-        for block in self.blocks:
-            h = block(h, time, context, context_mask)
+        if encoded.extent is not None:
+            time = time + encoded.extent
+        for block, key_value in zip(self.blocks, encoded.key_values):
+            h = block(h, time, key_value, encoded.mask)
         shift, scale = self.final_modulation(time)[:, None].chunk(2, dim=-1)
         eps = self.output_proj(_modulate(self.final_norm(h), shift, scale))
         return torch.where(self.valid, eps, 0)

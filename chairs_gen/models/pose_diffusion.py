@@ -199,6 +199,9 @@ class PoseDiffusion(nn.Module):
         from chairs_gen.models.diffusion import ClassifierFreeGuidance
 
         condition = self.condition(batch)
+        if cfg_scale == 1.0 and hasattr(self.denoiser, "encode"):
+            # encoded once for every step (classifier-free guidance would need it twice over)
+            condition = self.denoiser.encode(condition)
         eps_model = self.eps_model()
         eps_model = eps_model if cfg_scale == 1.0 else ClassifierFreeGuidance(eps_model, cfg_scale)
         shape = (condition.batch_size, self.tokenizer.num_tokens, self.tokenizer.token_dim)
