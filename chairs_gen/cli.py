@@ -359,7 +359,7 @@ def _evaluate_prior(args) -> int:
     if args.prior:
         raise ChairsGenError("--prior goes with a diffusion --checkpoint; this checkpoint is itself a prior")
     if _sampling_options(args):
-        raise ChairsGenError("--temperature and --translation-temperature go with a diffusion --checkpoint; "
+        raise ChairsGenError("--steps, --temperature and --translation-temperature go with a diffusion --checkpoint; "
                              "a prior is not sampled")
     result = evaluate_prior(args.checkpoint, args.data, args.split, seed=NEGATIVES_SEED + args.seed,
                             progress=not args.quiet, plausible_negatives=args.plausible_negatives)
@@ -561,7 +561,10 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                              "(50 steps of penetration removal) and keep them in the pool where they then pass")
 
 
-def _temperature_arguments(parser: argparse.ArgumentParser) -> None:
+def _sampling_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--steps", type=_positive_int,
+                        help="DDIM steps (default: the model's own, in its config's [model.sampling]; 20 if it names "
+                             "none)")
     parser.add_argument("--temperature", type=_positive_float,
                         help="scale of the sampler's noise on the body's rotations and shape, and on its translation "
                              "unless --translation-temperature or the model says otherwise (below 1: nearer the "
@@ -572,12 +575,12 @@ def _temperature_arguments(parser: argparse.ArgumentParser) -> None:
                              "where it names none, the temperature: --temperature, else the model's)")
 
 
-TEMPERATURE_OPTIONS = ("temperature", "translation_temperature")
+SAMPLING_OPTIONS = ("steps", "temperature", "translation_temperature")
 
 
 def _sampling_options(args) -> dict:
-    """What `_temperature_arguments` parsed, as `evaluate`'s `sampling_options` (left out: the model's)."""
-    return {name: getattr(args, name) for name in TEMPERATURE_OPTIONS if getattr(args, name) is not None}
+    """What `_sampling_arguments` parsed, as `evaluate`'s `sampling_options` (left out: the model's)."""
+    return {name: getattr(args, name) for name in SAMPLING_OPTIONS if getattr(args, name) is not None}
 
 
 def _filter_options(args) -> dict:
@@ -720,8 +723,6 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--prior", help="interaction prior checkpoint (default: the shipped prior, if any)")
     _body_argument(sample)
     sample.add_argument("--sampler", choices=list(SAMPLERS), default=defaults.sampler)
-    sample.add_argument("--steps", type=_positive_int, default=defaults.steps,
-                        help="DDIM steps (default: the model's own, in its config's [model.sampling]; 20 if it names none)")
     sample.add_argument("--cfg-scale", type=_finite_float, default=defaults.cfg_scale,
                         help="classifier-free guidance scale (1: off)")
     sample.add_argument("--guidance", action=argparse.BooleanOptionalAction, default=defaults.guidance,
@@ -733,7 +734,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--guidance-min-alpha-cumprod", type=float, default=defaults.guidance_min_alpha_cumprod,
                         help="guide only at steps whose alphas_cumprod is at least this (0: every step; "
                              "default: the model's own, 0 if it names none)")
-    _temperature_arguments(sample)
+    _sampling_arguments(sample)
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
                         help="draw more candidates, drop implausible ones, keep --n of the rest (--selection)")
     _filter_selection_arguments(sample, defaults)
@@ -785,7 +786,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--variant", nargs="*", default=["plain", "guided", "filtered", "guided+filtered"],
                           choices=["plain", "guided", "filtered", "guided+filtered"])
     evaluate.add_argument("--prior", help="interaction prior checkpoint (adds the prior score; the filter ranks by it)")
-    _temperature_arguments(evaluate)  # for every variant
+    _sampling_arguments(evaluate)  # for every variant
     _filter_selection_arguments(evaluate, defaults)  # for the filtered variants
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--plausible-negatives", action="store_true",
@@ -805,7 +806,7 @@ def build_parser() -> argparse.ArgumentParser:
                       choices=["plain", "guided", "filtered", "guided+filtered"])
     comp.add_argument("--prior", help="interaction prior checkpoint for every run (adds the prior score; the filter "
                                       "ranks by it)")
-    _temperature_arguments(comp)  # for every variant of every run
+    _sampling_arguments(comp)  # for every variant of every run
     _filter_selection_arguments(comp, defaults)  # for the filtered variants
     comp.add_argument("--seed", type=int, default=0)
     comp.add_argument("--out", required=True, help="report folder")

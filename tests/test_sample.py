@@ -558,16 +558,16 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     prior = ROOT / "chairs_gen" / "assets" / "models" / "prior"
     result = run_cli("compare", "--run", f"a={checkpoint}", f"b={checkpoint}", "--data", str(data), "--n", "2",
                      "--split", "train", "--variant", "plain", "filtered", "--prior", str(prior), "--selection",
-                     "diverse", "--oversample", "3", "--temperature", "0.8", "--translation-temperature", "1",
-                     "--out", str(compare_dir), "--quiet")
+                     "diverse", "--oversample", "3", "--steps", "10", "--temperature", "0.8",
+                     "--translation-temperature", "1", "--out", str(compare_dir), "--quiet")
     assert result.returncode == 0, result.stderr
     text = (compare_dir / "report.md").read_text()
     assert "| a |" in text and "| b |" in text and "**" in text
     # the report names the prior and the filter's options every run was evaluated with
     assert f"interaction prior (its score for every run; the filter ranks by it): `{prior}`" in text
     assert "ranked with the prior's score; selection diverse, oversample 3.0" in text
-    assert "sampling, every run: temperature 0.8, translation_temperature 1.0" in text
-    assert (f"- **a**: `{checkpoint}`, sampled at steps 20, guidance_min_alpha_cumprod 0.0, temperature 0.8, "
+    assert "sampling, every run: steps 10, temperature 0.8, translation_temperature 1.0" in text
+    assert (f"- **a**: `{checkpoint}`, sampled at steps 10, guidance_min_alpha_cumprod 0.0, temperature 0.8, "
             "translation_temperature 1.0") in text
     # the train split holds an office chair and a stool (articulated) and a dining chair (rigid):
     # their own table is the sample-weighted mean of the articulated objects' rows
@@ -580,7 +580,7 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     assert a["variants"]["plain"]["articulated"]["samples"] == 4
     assert a["filter_options"] == {"selection": "diverse", "oversample": 3.0, "max_rounds": 4,
                                    "prior_weight": SampleSettings().prior_weight, "repair": False}
-    assert a["sampling_options"] == {"temperature": 0.8, "translation_temperature": 1.0}
+    assert a["sampling_options"] == {"steps": 10, "temperature": 0.8, "translation_temperature": 1.0}
     filtered = a["variants"]["filtered"]
     # the prior scored what the filter kept: its score is a column, the mean of the kept samples' scores
     for object_id, row in filtered["objects"].items():
