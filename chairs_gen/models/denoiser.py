@@ -524,7 +524,7 @@ class PoseDenoiser(nn.Module):
         config = self.config
         _check_inputs(x_t, t, condition, config.num_tokens, config.token_dim, (Condition, EncodedCondition))
         if isinstance(condition, EncodedCondition):
-            if not (drop_condition is False):
+            if drop_condition is not False:
                 raise ValueError("an EncodedCondition has its drop applied already: encode it with drop_condition")
             encoded = condition
         else:
