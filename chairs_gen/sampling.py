@@ -24,7 +24,7 @@ import torch
 from chairs_gen.body.model import BodyModel
 from chairs_gen.body.params import BodyParams
 from chairs_gen.body.skeleton import BODY_JOINTS
-from chairs_gen.body.voxels import voxelize
+from chairs_gen.body.voxels import surface_occupancy, voxelize
 from chairs_gen.data.prepared import MAX_JOINTS
 from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 from chairs_gen.eval.metrics import pairwise_mpjpe
@@ -183,9 +183,15 @@ def prior_scores(prior, body: BodyModel, vertices: torch.Tensor, joints: torch.T
     for start in range(0, len(vertices), chunk):
         part = slice(start, start + chunk)
         grids = voxelize(vertices[part], body.faces, joints[part, 0], params.global_orient[part],
-                         (surface.points, surface.normals), resolutions, object_resolutions=resolutions[:1])
+                         resolutions=resolutions)
+        # the object at the top resolution only, all the prior reads, as its training pairs are
+        # built (`VoxelPairs.compute`): rasterising its dense surface in every body's frame is most
+        # of the work
+        shape = (len(grids.frame), -1, 3)
+        object_grid = surface_occupancy(surface.points.expand(*shape), surface.normals.expand(*shape), grids.frame,
+                                        resolutions[0])
         with torch.no_grad():
-            scores.append(prior.score(grids.object[resolutions[0]][:, None].float(),
+            scores.append(prior.score(object_grid[:, None].float(),
                                       [grids.body[r][:, None].float() for r in resolutions]))
     return torch.cat(scores)
 

@@ -53,18 +53,26 @@ def test_voxels_agree_with_an_exact_inside_test(open_body, chair, resolution):
     assert abs(volume - body_mesh.volume) < 0.15 * body_mesh.volume
 
 
-def test_object_voxels_at_fewer_resolutions_are_the_same_grids(open_body, chair):
-    """`object_resolutions` (the prior's scoring asks only for its top grid) leaves out the other
-    object grids and changes none it computes, nor the body's."""
-    params = sitting_params(open_body, chair)
+def test_prior_scores_read_the_grids_voxelize_gives(open_body, chair):
+    """`prior_scores` rasterises the object only at the prior's top resolution, as its training
+    pairs are built; its scores must be those of the prior on `voxelize`'s full grids."""
+    from chairs_gen.sampling import default_model_dir, load_prior, prior_scores
+
+    prior, _ = load_prior(default_model_dir("prior"))
+    params = sitting_params(open_body, chair, batch=3)
+    params.transl[1, 2] -= 0.15  # sunk into the seat
+    params.transl[2, 0] += 0.6  # in front of the chair, in the air
     out = open_body(params)
-    surface = chair.surface_points(chair.default_state, 30000, seed=0)
-    args = (out.vertices, open_body.faces, out.joints[:, 0], params.global_orient, surface, (32, 16))
-    every = voxelize(*args)
-    top = voxelize(*args, object_resolutions=(32,))
-    assert set(every.object) == {32, 16} and set(top.object) == {32}
-    assert torch.equal(top.object[32], every.object[32]) and top.object[32].any()
-    assert all(torch.equal(top.body[r], every.body[r]) for r in (32, 16))
+    state = chair.default_state
+    scores = prior_scores(prior, open_body, out.vertices, out.joints, params, chair, state, chunk=2)
+    resolutions = prior.resolutions
+    grids = voxelize(out.vertices, open_body.faces, out.joints[:, 0], params.global_orient,
+                     chair.surface_points(state[None], 30000, seed=0), resolutions)
+    with torch.no_grad():
+        expected = prior.score(grids.object[resolutions[0]][:, None].float(),
+                               [grids.body[r][:, None].float() for r in resolutions])
+    torch.testing.assert_close(scores, expected, atol=0, rtol=0)
+    assert scores.shape == (3,) and (scores.max() - scores.min()) > 0.1  # the three bodies tell apart
 
 
 def test_fill_enclosed_is_scipys_fill_holes():

@@ -110,11 +110,9 @@ class Voxels:
 
 
 def voxelize(body_vertices: torch.Tensor, faces: torch.Tensor, pelvis: torch.Tensor, global_orient: torch.Tensor,
-             object_surface=None, resolutions=RESOLUTIONS, object_resolutions=None) -> Voxels:
+             object_surface=None, resolutions=RESOLUTIONS) -> Voxels:
     """Body (and object, given its `SurfaceSample` or (points, normals)) occupancy in each body's
-    pelvis/heading frame; the object's at `object_resolutions` (default: `resolutions`), since
-    rasterising its dense surface in every body's frame is most of the work and a caller may need
-    only one grid of it."""
+    pelvis/heading frame."""
     frame = body_frame(pelvis, global_orient)
     points, normals = body_surface_samples(body_vertices, faces)
     body = {r: surface_occupancy(points, normals, frame, r) for r in resolutions}
@@ -124,5 +122,5 @@ def voxelize(body_vertices: torch.Tensor, faces: torch.Tensor, pelvis: torch.Ten
                                          else (object_surface.points, object_surface.normals))
         shape = (body_vertices.shape[0], -1, 3)
         objects = {r: surface_occupancy(object_points.expand(*shape), object_normals.expand(*shape), frame, r)
-                   for r in (resolutions if object_resolutions is None else object_resolutions)}
+                   for r in resolutions}
     return Voxels(frame, body, objects)
