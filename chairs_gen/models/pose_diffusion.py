@@ -199,11 +199,11 @@ class PoseDiffusion(nn.Module):
         from chairs_gen.models.diffusion import ClassifierFreeGuidance
 
         condition = self.condition(batch)
-        if cfg_scale == 1.0 and hasattr(self.denoiser, "encode"):
-            # encoded once for every step (classifier-free guidance would need it twice over)
-            condition = self.denoiser.encode(condition)
         eps_model = self.eps_model()
-        eps_model = eps_model if cfg_scale == 1.0 else ClassifierFreeGuidance(eps_model, cfg_scale)
+        if cfg_scale != 1.0:  # it drops the condition itself, so it takes the condition unencoded
+            eps_model = ClassifierFreeGuidance(eps_model, cfg_scale)
+        elif isinstance(self.denoiser, PoseDenoiser):  # encoded once for every step
+            condition = self.denoiser.encode(condition)
         shape = (condition.batch_size, self.tokenizer.num_tokens, self.tokenizer.token_dim)
         result = sampler.sample(eps_model, shape, condition, generator=generator, guidance=guidance,
                                 record_trajectory=record_trajectory)
