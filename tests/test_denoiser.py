@@ -14,7 +14,8 @@ from chairs_gen.models.denoiser import (
     SceneDiffuserConfig,
     SceneDiffuserDenoiser,
 )
-from chairs_gen.models.diffusion import ClassifierFreeGuidance, diffusion_loss, linear_schedule
+from chairs_gen.models.diffusion import (ClassifierFreeGuidance, PairedClassifierFreeGuidance, diffusion_loss,
+                                        linear_schedule, paired_condition)
 
 BATCH, OBJECTS, OBJECT_DIM, JOINTS, LABELS = 4, 16, 32, 12, 6
 
@@ -366,3 +367,21 @@ def test_an_encoded_condition_gives_the_same_noise_at_every_step(extent):
         model(x_t, t, encoded, drop_condition=True)
     with pytest.raises(ValueError, match="batch"):
         model(x_t[:2], t[:2], encoded)
+
+
+def test_classifier_free_guidance_on_a_condition_encoded_once_is_the_same_at_every_step():
+    """With a cfg scale, `PoseDiffusion.sample` encodes the guidance's doubled batch once
+    (`paired_condition`, the second half dropped) and mixes it by `PairedClassifierFreeGuidance`:
+    each step must give what `ClassifierFreeGuidance` gives from the condition itself."""
+    torch.manual_seed(0)
+    model = ungated(pose_model(tokenizer())).eval()
+    condition = make_condition(7)
+    with torch.no_grad():
+        paired = model.encode(*paired_condition(condition, BATCH))
+        assert paired.batch_size == 2 * BATCH
+        for seed in range(3):
+            x_t, t = inputs(model, seed)
+            per_step = ClassifierFreeGuidance(model, scale=3.0)(x_t, t, condition)
+            torch.testing.assert_close(PairedClassifierFreeGuidance(model, scale=3.0)(x_t, t, paired), per_step,
+                                       atol=0, rtol=0)
+        assert (per_step - model(x_t, t, condition)).abs().amax() > 1e-4  # the guidance does mix

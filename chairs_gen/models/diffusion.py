@@ -267,6 +267,17 @@ def _repeat_batch(condition: Any, batch: int) -> Any:
     raise _NotBatchable
 
 
+def paired_condition(condition: Any, batch: int, device: torch.device | None = None) -> tuple[Any, Tensor]:
+    """The condition for classifier-free guidance's doubled batch and its (2B,) drop mask: rows
+    0..B-1 the batch's own condition, rows B..2B-1 the same with the condition dropped. Raises
+    _NotBatchable for a condition `_repeat_batch` cannot double."""
+    return _repeat_batch(condition, batch), torch.arange(2 * batch, device=device) >= batch
+
+
+def _guided_mix(eps_cond: Tensor, eps_uncond: Tensor, scale: float) -> Tensor:
+    return eps_uncond + scale * (eps_cond - eps_uncond)
+
+
 class ClassifierFreeGuidance:
     """An eps_model that mixes a network's conditional and unconditional predictions.
 
@@ -303,15 +314,34 @@ class ClassifierFreeGuidance:
         try:
             if not self.batch_calls:
                 raise _NotBatchable
-            doubled = _repeat_batch(condition, batch)
+            doubled, drop = paired_condition(condition, batch, x_t.device)
         except _NotBatchable:
             eps_cond = self.eps_model(x_t, t, condition, drop_condition=False)
             eps_uncond = self.eps_model(x_t, t, condition, drop_condition=True)
-        else:
-            drop = torch.arange(2 * batch, device=x_t.device) >= batch
-            eps = self.eps_model(torch.cat([x_t, x_t]), torch.cat([t, t]), doubled, drop_condition=drop)
-            eps_cond, eps_uncond = eps[:batch], eps[batch:]
-        return eps_uncond + self.scale * (eps_cond - eps_uncond)
+            return _guided_mix(eps_cond, eps_uncond, self.scale)
+        eps = self.eps_model(torch.cat([x_t, x_t]), torch.cat([t, t]), doubled, drop_condition=drop)
+        return _guided_mix(eps[:batch], eps[batch:], self.scale)
+
+
+class PairedClassifierFreeGuidance:
+    """Classifier-free guidance for a condition that holds both halves of the doubled batch
+    already, its drop applied (`paired_condition`, then e.g. `PoseDenoiser.encode(doubled, drop)`):
+    one call per step on [x_t; x_t], mixed as `ClassifierFreeGuidance` mixes. What the condition
+    costs to prepare is then paid once per sampling run, not at every step."""
+
+    def __init__(self, eps_model: Callable[..., Tensor], scale: float):
+        if not math.isfinite(scale):
+            raise DiffusionError(f"the guidance scale must be finite, got {scale}")
+        self.eps_model = eps_model
+        self.scale = float(scale)
+
+    def __repr__(self) -> str:
+        return f"PairedClassifierFreeGuidance(scale={self.scale})"
+
+    def __call__(self, x_t: Tensor, t: Tensor, condition: Any) -> Tensor:
+        batch = x_t.shape[0]
+        eps = self.eps_model(torch.cat([x_t, x_t]), torch.cat([t, t]), condition)
+        return _guided_mix(eps[:batch], eps[batch:], self.scale)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -196,15 +196,20 @@ class PoseDiffusion(nn.Module):
                record_trajectory: bool = False):
         """Bodies for each sample of `batch` (object points, articulation, interaction index):
         returns (BodyParams, SampleResult)."""
-        from chairs_gen.models.diffusion import ClassifierFreeGuidance
+        from chairs_gen.models.diffusion import ClassifierFreeGuidance, PairedClassifierFreeGuidance, paired_condition
 
         condition = self.condition(batch)
-        eps_model = self.eps_model()
-        if cfg_scale != 1.0:  # it drops the condition itself, so it takes the condition unencoded
-            eps_model = ClassifierFreeGuidance(eps_model, cfg_scale)
-        elif isinstance(self.denoiser, PoseDenoiser):  # encoded once for every step
-            condition = self.denoiser.encode(condition)
         shape = (condition.batch_size, self.tokenizer.num_tokens, self.tokenizer.token_dim)
+        eps_model = self.eps_model()
+        if isinstance(self.denoiser, PoseDenoiser):  # encoded once for every step
+            if cfg_scale != 1.0:  # both halves of the guidance's doubled batch, the second dropped
+                condition = self.denoiser.encode(*paired_condition(condition, condition.batch_size,
+                                                                    condition.object_tokens.device))
+                eps_model = PairedClassifierFreeGuidance(eps_model, cfg_scale)
+            else:
+                condition = self.denoiser.encode(condition)
+        elif cfg_scale != 1.0:  # the baseline network: the guidance drops the condition at each step
+            eps_model = ClassifierFreeGuidance(eps_model, cfg_scale)
         result = sampler.sample(eps_model, shape, condition, generator=generator, guidance=guidance,
                                 record_trajectory=record_trajectory)
         return self.decode(result.x0), result
