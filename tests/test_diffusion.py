@@ -584,6 +584,42 @@ def test_physics_guidance_is_applied_to_the_posterior_mean_scaled_by_its_varianc
     torch.testing.assert_close(ddim, ddpm, atol=1e-4, rtol=1e-4)
 
 
+def test_ddim_guided_per_step_is_as_strong_at_any_number_of_steps():
+    schedule = linear_schedule()
+    oracle = gaussian_oracle(schedule)
+    default = DDIMSampler(schedule, 20)  # one push per jump, by its beta-tilde
+    pushes = [jump for jump, in default.guidance_steps]
+    assert [s for s, _ in pushes] == default.timesteps.tolist()
+    torch.testing.assert_close(torch.tensor([v for _, v in pushes]), default.jump_variances)
+    for steps in (100, 37, 20, 1):  # each jump's pushes: the steps it spans, with the schedule's own beta-tilde
+        sampler = DDIMSampler(schedule, steps, guidance_per_step=True)
+        pushes = [push for jump in sampler.guidance_steps for push in jump]
+        assert [s for s, _ in pushes] == list(range(schedule.num_steps - 1, -1, -1))
+        torch.testing.assert_close(torch.tensor([v for _, v in pushes], dtype=torch.float64),
+                                   schedule.posterior_variance.flip(0).double(),
+                                   rtol=1e-5, atol=1e-9)
+    # each push at the mean the one before moved: a guidance is called at 20 steps where it is at
+    # 100, and a constant push moves the samples as far (one push per jump: 16 % less at 20 steps)
+    noise = torch.randn(256, 2, generator=torch.Generator().manual_seed(23))
+    shifts, calls = {}, {}
+    for steps in (100, 50, 20):
+        sampler, seen = DDIMSampler(schedule, steps, guidance_per_step=True), []
+
+        def constant_push(x_mean, t):
+            seen.append((int(t[0]), x_mean.clone()))
+            return torch.ones_like(x_mean)
+
+        free = sampler.sample(oracle, noise.shape, None, noise=noise).x0
+        pushed = sampler.sample(oracle, noise.shape, None, noise=noise, guidance=constant_push).x0
+        shifts[steps], calls[steps] = float((free - pushed).mean()), seen
+    assert [t for t, _ in calls[20]] == [t for t, _ in calls[100]] == list(range(99, 0, -1))
+    first_jump = [x for t, x in calls[20] if t > sampler.timesteps[1]]  # the pushes of one jump, in turn
+    assert len(first_jump) > 1 and all(torch.allclose(b, a - v) for a, b, v in
+                                       zip(first_jump, first_jump[1:], schedule.posterior_variance.flip(0).tolist()))
+    assert shifts[100] > 0.1
+    assert abs(shifts[50] / shifts[100] - 1) < 0.03 and abs(shifts[20] / shifts[100] - 1) < 0.03, shifts
+
+
 # ------------------------------------------------------------------------------------------------
 # training loss
 

@@ -233,6 +233,10 @@ def test_a_model_carries_its_sampling_defaults_and_the_user_overrides_them():
     for kind in SAMPLERS:
         sampler, _ = sampler_and_guidance(rebuilt, None, None, None, replace(resolved, sampler=kind, guidance=False))
         assert sampler.temperature == 0.7
+    # guidance gated to the low-noise steps pushes at each schedule step there; ungated, once per DDIM jump
+    gated = sampler_and_guidance(rebuilt, None, None, None, replace(resolved, guidance=False))[0]
+    ungated = sampler_and_guidance(rebuilt, None, None, None, replace(chosen, guidance=False))[0]
+    assert (gated.guidance_per_step, ungated.guidance_per_step) == (True, False)
     # the translation's own temperature: the user's, else the model's, else the temperature
     assert (resolved.translation_temperature, SampleSettings(temperature=0.4).for_model(rebuilt).translation_temperature) == (0.7, 0.4)
     split = build_pose_diffusion({**table, "sampling": {"temperature": 0.5, "translation_temperature": 1.0}},

@@ -615,6 +615,9 @@ class _DDIMStep:
     alpha_cumprod: float
     alpha_cumprod_prev: float
     jump_variance: float
+    # (step, variance) of each guidance push: (t, jump_variance), or with `guidance_per_step` each
+    # schedule step the jump spans (t, t-1, ..., t'+1) with its own beta-tilde
+    guidance_steps: tuple[tuple[int, float], ...]
     sigma: float
 
 
@@ -628,14 +631,24 @@ class DDIMSampler(Sampler):
     eta = 0 is deterministic given the starting noise; eta = 1 with every step visited is DDPM
     (sigma^2 is then the DDPM posterior variance beta-tilde).
 
-    Physics guidance moves the deterministic part by `-variance * guidance`, with variance the
-    beta-tilde of the jump t -> t' ((1 - a') / (1 - a) (1 - a / a'), i.e. sigma^2 at eta = 1),
+    Physics guidance moves the deterministic part by `-variance * guidance(mean, t)`, with variance
+    the beta-tilde of the jump t -> t' ((1 - a') / (1 - a) (1 - a / a'), i.e. sigma^2 at eta = 1),
     whatever eta is: so the guidance strength does not depend on eta, and with every step and
     eta = 1 guided DDIM is guided DDPM. The last jump (to a' = 1) has variance 0: no guidance.
+
+    `guidance_per_step`: push instead once for each schedule step s the jump spans (t, t-1, ...,
+    t'+1), by `-variance_s * guidance(mean, s)` with variance_s that step's beta-tilde, each at the
+    mean the push before moved: what guided DDPM pushes over those steps, its gradient taken anew
+    each time, at any number of steps (with every step visited it is the same as one push per
+    jump). It costs a gradient per schedule step that the guidance acts on. Why: with one push
+    per jump, 50 of the shipped model's 100 steps guided much less than 100 (the plausible rate
+    0.92 -> 0.83), and one push by the spanned steps' variances summed did no better; pushed per
+    step, 50 steps guide as 100 do (docs/results.md, 2026-12-22 10:31).
     """
 
     def __init__(self, schedule: NoiseSchedule, steps: int = 20, eta: float = 0.0,
-                 clip_x0: tuple[float, float] | None = None, temperature: float | Tensor = 1.0):
+                 clip_x0: tuple[float, float] | None = None, temperature: float | Tensor = 1.0,
+                 guidance_per_step: bool = False):
         if not 1 <= steps <= schedule.num_steps:
             raise DiffusionError(f"DDIM steps must lie in [1, {schedule.num_steps}] (the schedule's steps), got {steps}")
         if not (math.isfinite(eta) and eta >= 0):
@@ -645,10 +658,11 @@ class DDIMSampler(Sampler):
         self.eta = float(eta)
         self.clip_x0 = _check_clip_range(clip_x0)
         self.temperature = check_temperatures(temperature)
+        self.guidance_per_step = bool(guidance_per_step)
 
     def __repr__(self) -> str:
         return (f"DDIMSampler(steps={self.steps}/{self.schedule.num_steps}, eta={self.eta}, clip_x0={self.clip_x0}, "
-                f"temperature={_describe_temperature(self.temperature)})")
+                f"temperature={_describe_temperature(self.temperature)}, guidance_per_step={self.guidance_per_step})")
 
     def _steps_ascending(self) -> list[int]:
         # round(i (T-1) / (steps-1)), i = 0..steps-1, in integer arithmetic (round half up): the
@@ -666,13 +680,18 @@ class DDIMSampler(Sampler):
         steps = self._steps_ascending()[::-1]
         # 1 - a / a' is a small difference of products near 1, which the stored float32
         # alphas_cumprod would give only to ~1e-3 relative.
-        abar = self.schedule.alphas_cumprod_float64()
+        abar = self.schedule.alphas_cumprod_float64().tolist() + [1.0]  # abar[-1]: after step 0
+
+        def variance(t: int, t_next: int) -> float:  # beta-tilde of the jump t -> t_next (-1: the end)
+            return max((1.0 - abar[t_next]) / (1.0 - abar[t]) * (1.0 - abar[t] / abar[t_next]), 0.0)
+
         plan = []
         for index, t in enumerate(steps):
-            a = abar[t].item()
-            a_prev = abar[steps[index + 1]].item() if index + 1 < len(steps) else 1.0
-            jump_variance = max((1.0 - a_prev) / (1.0 - a) * (1.0 - a / a_prev), 0.0)
-            plan.append(_DDIMStep(t, a, a_prev, jump_variance, self.eta * math.sqrt(jump_variance)))
+            t_next = steps[index + 1] if index + 1 < len(steps) else -1
+            jump_variance = variance(t, t_next)
+            pushes = (tuple((s, variance(s, s - 1)) for s in range(t, t_next, -1)) if self.guidance_per_step
+                      else ((t, jump_variance),))
+            plan.append(_DDIMStep(t, abar[t], abar[t_next], jump_variance, pushes, self.eta * math.sqrt(jump_variance)))
         return plan
 
     @property
@@ -682,8 +701,13 @@ class DDIMSampler(Sampler):
 
     @property
     def jump_variances(self) -> Tensor:
-        """beta-tilde of each jump t -> t' (the variance that scales guidance), in sampling order."""
+        """beta-tilde of each jump t -> t' (sigma^2 at eta = 1), in sampling order."""
         return torch.tensor([entry.jump_variance for entry in self._plan()], device=self.schedule.device)
+
+    @property
+    def guidance_steps(self) -> list[tuple[tuple[int, float], ...]]:
+        """Per jump, in sampling order: the (step, variance) of each of its guidance pushes."""
+        return [entry.guidance_steps for entry in self._plan()]
 
     def _step(self, eps_model, x, entry: _DDIMStep, condition, generator, guidance):
         t = torch.full((x.shape[0],), entry.t, dtype=torch.long, device=x.device)
@@ -695,8 +719,10 @@ class DDIMSampler(Sampler):
             eps = (x - math.sqrt(entry.alpha_cumprod) * x0) / math.sqrt(1.0 - entry.alpha_cumprod)
         direction = math.sqrt(max(1.0 - entry.alpha_cumprod_prev - entry.sigma**2, 0.0))
         mean = math.sqrt(entry.alpha_cumprod_prev) * x0 + direction * eps
-        if guidance is not None and entry.jump_variance > 0:
-            mean = mean - entry.jump_variance * guidance(mean, t)
+        if guidance is not None:
+            for step, variance in entry.guidance_steps:
+                if variance > 0:
+                    mean = mean - variance * guidance(mean, torch.full_like(t, step))
         if entry.sigma > 0:
             mean = mean + entry.sigma * self._noise(x.shape, generator, x.device)
         return mean
