@@ -613,7 +613,8 @@ def test_ddim_guided_per_step_is_as_strong_at_any_number_of_steps():
         pushed = sampler.sample(oracle, noise.shape, None, noise=noise, guidance=constant_push).x0
         shifts[steps], calls[steps] = float((free - pushed).mean()), seen
     assert [t for t, _ in calls[20]] == [t for t, _ in calls[100]] == list(range(99, 0, -1))
-    first_jump = [x for t, x in calls[20] if t > sampler.timesteps[1]]  # the pushes of one jump, in turn
+    second_step = DDIMSampler(schedule, 20).timesteps[1]
+    first_jump = [x for t, x in calls[20] if t > second_step]  # the pushes of DDIM-20's first jump, in turn
     assert len(first_jump) > 1 and all(torch.allclose(b, a - v) for a, b, v in
                                        zip(first_jump, first_jump[1:], schedule.posterior_variance.flip(0).tolist()))
     assert shifts[100] > 0.1
