@@ -24,7 +24,7 @@ import torch
 from chairs_gen.body.model import BodyModel
 from chairs_gen.body.params import BodyParams
 from chairs_gen.body.skeleton import BODY_JOINTS
-from chairs_gen.body.voxels import surface_occupancy, voxelize
+from chairs_gen.body.voxels import object_occupancy, voxelize
 from chairs_gen.data.prepared import MAX_JOINTS
 from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 from chairs_gen.eval.metrics import pairwise_mpjpe
@@ -187,9 +187,7 @@ def prior_scores(prior, body: BodyModel, vertices: torch.Tensor, joints: torch.T
         # the object at the top resolution only, all the prior reads, as its training pairs are
         # built (`VoxelPairs.compute`): rasterising its dense surface in every body's frame is most
         # of the work
-        shape = (len(grids.frame), -1, 3)
-        object_grid = surface_occupancy(surface.points.expand(*shape), surface.normals.expand(*shape), grids.frame,
-                                        resolutions[0])
+        object_grid = object_occupancy(surface.points, surface.normals, grids.frame, resolutions[0])
         with torch.no_grad():
             scores.append(prior.score(object_grid[:, None].float(),
                                       [grids.body[r][:, None].float() for r in resolutions]))

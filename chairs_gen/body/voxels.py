@@ -71,6 +71,13 @@ def surface_occupancy(points: torch.Tensor, normals: torch.Tensor, frame: torch.
     return (filled & ~surface) | (surface & behind)
 
 
+def object_occupancy(points: torch.Tensor, normals: torch.Tensor, frame: torch.Tensor, resolution: int) -> torch.Tensor:
+    """(B, R, R, R) occupancy of one object surface, `points`/`normals` (N, 3) or (1, N, 3), in each
+    of the B grids `frame` (B, 4, 4)."""
+    shape = (frame.shape[0], -1, 3)
+    return surface_occupancy(points.expand(*shape), normals.expand(*shape), frame, resolution)
+
+
 def fill_enclosed(surface: np.ndarray) -> np.ndarray:
     """`scipy.ndimage.binary_fill_holes` (6-connected background) in one labelling pass: the
     background components that touch the grid's border are outside, everything else is filled.
@@ -120,7 +127,5 @@ def voxelize(body_vertices: torch.Tensor, faces: torch.Tensor, pelvis: torch.Ten
     if object_surface is not None:
         object_points, object_normals = (object_surface if isinstance(object_surface, tuple)
                                          else (object_surface.points, object_surface.normals))
-        shape = (body_vertices.shape[0], -1, 3)
-        objects = {r: surface_occupancy(object_points.expand(*shape), object_normals.expand(*shape), frame, r)
-                   for r in resolutions}
+        objects = {r: object_occupancy(object_points, object_normals, frame, r) for r in resolutions}
     return Voxels(frame, body, objects)
