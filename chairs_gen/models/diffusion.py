@@ -274,6 +274,12 @@ def paired_condition(condition: Any, batch: int, device: torch.device | None = N
     return _repeat_batch(condition, batch), torch.arange(2 * batch, device=device) >= batch
 
 
+def _guidance_scale(scale: float) -> float:
+    if not math.isfinite(scale):
+        raise DiffusionError(f"the guidance scale must be finite, got {scale}")
+    return float(scale)
+
+
 def _guided_mix(eps_cond: Tensor, eps_uncond: Tensor, scale: float) -> Tensor:
     return eps_uncond + scale * (eps_cond - eps_uncond)
 
@@ -298,10 +304,8 @@ class ClassifierFreeGuidance:
     """
 
     def __init__(self, eps_model: Callable[..., Tensor], scale: float, batch_calls: bool = True):
-        if not math.isfinite(scale):
-            raise DiffusionError(f"the guidance scale must be finite, got {scale}")
         self.eps_model = eps_model
-        self.scale = float(scale)
+        self.scale = _guidance_scale(scale)
         self.batch_calls = batch_calls
 
     def __repr__(self) -> str:
@@ -330,10 +334,8 @@ class PairedClassifierFreeGuidance:
     costs to prepare is then paid once per sampling run, not at every step."""
 
     def __init__(self, eps_model: Callable[..., Tensor], scale: float):
-        if not math.isfinite(scale):
-            raise DiffusionError(f"the guidance scale must be finite, got {scale}")
         self.eps_model = eps_model
-        self.scale = float(scale)
+        self.scale = _guidance_scale(scale)
 
     def __repr__(self) -> str:
         return f"PairedClassifierFreeGuidance(scale={self.scale})"
