@@ -88,14 +88,14 @@ def main() -> None:
             # what `chairs-gen sample` draws with by default (the recipe's [model.sampling], unguided),
             # with --guidance, and with --guidance --steps at half the recipe's
             settings = SampleSettings().for_model(model)
-            for steps, guided in ((settings.steps, False), (settings.steps, True), (settings.steps // 2, True)):
+            for whose, steps, guided in (("the recipe's", settings.steps, False), ("the recipe's", settings.steps, True),
+                                         ("half the recipe's", settings.steps // 2, True)):
                 sampler, guidance = sampler_and_guidance(model, body, obj, state,
                                                          replace(settings, steps=steps, guidance=guided))
                 own = timed(lambda: model.sample(one, sampler, guidance=guidance, generator=generator()),
                             args.repeats, warmup=1)
                 where = f" + guidance where abar >= {settings.guidance_min_alpha_cumprod:g}" if guided else ""
-                row(f"sample 32, {'the recipe' if steps == settings.steps else 'half the recipe'}'s DDIM-{steps}{where}",
-                    own, "< 5000")
+                row(f"sample 32, {whose} DDIM-{steps}{where}", own, "< 5000")
     shipped = load_model(default_model_dir("prior"))[1]  # the shipped prior: an ensemble of three defaults
     for name, prior in (("default", InteractionPrior(PriorConfig()).eval()), ("shipped ensemble", shipped),
                         ("paper size", InteractionPrior(PriorConfig.paper()).eval())):
