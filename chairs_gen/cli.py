@@ -551,8 +551,8 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                              "together stand closest (mean joint distance) to every candidate drawn (k-medoids: as "
                              "plausible, and as varied as the data); 'centres' (the default): each of the diverse "
                              "--n replaced by the centre of the candidates nearest it (their mean, moved toward their "
-                             "geometric median), moved out of the object, where that passes the filter (nearer the "
-                             "data's poses)")
+                             "geometric median), moved out of the object or back onto it, where that passes the "
+                             "filter (nearer the data's poses)")
     parser.add_argument("--prior-weight", type=_non_negative_float, default=defaults.prior_weight,
                         help="with a prior, 'diverse' and 'centres' count each candidate exp(-this x its prior "
                              "score) times, leaning toward the data-like ones (0: all alike; default %(default)g)")

@@ -339,10 +339,29 @@ def moved_out(params: BodyParams, body: BodyModel, obj: ArticulatedObject, state
     bodies and scores: (BodyParams, body output, scores)."""
     from chairs_gen.interaction.removal import RemovalConfig, remove_penetration
 
-    moved = remove_penetration(params, body, obj, state, RemovalConfig(steps=50))
+    return posed_and_scored(remove_penetration(params, body, obj, state, RemovalConfig(steps=50)), body, obj, state,
+                            prior)
+
+
+def posed_and_scored(params: BodyParams, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, prior=None):
+    """(params, their posed bodies, their scores)."""
     with torch.no_grad():
-        bodies = body(moved)
-    return moved, bodies, score_samples(body, moved, obj, state, prior, body_output=bodies)
+        bodies = body(params)
+    return params, bodies, score_samples(body, params, obj, state, prior, body_output=bodies)
+
+
+def only_detached(reasons: dict[str, np.ndarray]) -> np.ndarray:
+    """True where `drop_reasons` drops a body for lack of contact and for nothing else."""
+    others = dropped_mask({k: v for k, v in reasons.items() if k != "no_contact"}, len(reasons["no_contact"]))
+    return reasons["no_contact"] & ~others
+
+
+def moved_to_contact(params: BodyParams, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, prior=None):
+    """`params` translated to touch the object (`move_into_contact`), with their posed bodies and
+    scores: (BodyParams, body output, scores)."""
+    from chairs_gen.interaction.removal import move_into_contact
+
+    return posed_and_scored(move_into_contact(params, body, obj, state), body, obj, state, prior)
 
 
 def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: torch.Tensor, medoids: list[int],
@@ -351,20 +370,25 @@ def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: tor
     """The "centres" selection: each medoid (indices into the K candidates `params`, their `scores`
     and `joints` (K, 22, 3)) replaced by its cluster's centre (`cluster_centres`: the geometric
     median, near enough, of the candidates nearest it) where that passes the filter's thresholds, if need be after
-    penetration removal (averaging bodies that touch a seat can sink the mean into it, or lift it
-    off); elsewhere the medoid stays. A centre stands for its cluster better than any one member:
+    penetration removal (averaging bodies that touch a seat can sink the mean into it) or, for a
+    mean that floats just off the object (averaging can lift it off too), after a rigid move back
+    to it (`moved_to_contact`); elsewhere the medoid stays. A centre stands for its cluster better than any one member:
     the n centres cover the data more closely than the n medoids (docs/results.md, 2026-12-18
     17:02). Returns the C bodies, their scores and (C,) True where a centre replaced its medoid."""
     count = len(medoids)
     centres = cluster_centres(params, joints, medoids, body,
                               weights=candidate_weights(scores, settings.prior_weight))
     centre_scores = score_samples(body, centres, obj, state, prior)
-    failing = dropped_mask(drop_reasons(centre_scores, settings), count)
-    if failing.any():  # the failing means alone; each body is scored once
-        moved, _, moved_scores = moved_out(centres[torch.as_tensor(failing)], body, obj, state, prior)
-        centres = centres.with_rows(torch.as_tensor(failing), moved)
-        for key, value in moved_scores.items():
-            centre_scores[key][failing] = value
+    # the failing means alone, each scored once more: those that penetrate (or fail otherwise) moved
+    # out, then those that only float off the object moved back to it
+    for failing_of, move in ((lambda reasons: dropped_mask(reasons, count), moved_out),
+                             (only_detached, moved_to_contact)):
+        failing = failing_of(drop_reasons(centre_scores, settings))
+        if failing.any():
+            moved, _, moved_scores = move(centres[torch.as_tensor(failing)], body, obj, state, prior)
+            centres = centres.with_rows(torch.as_tensor(failing), moved)
+            for key, value in moved_scores.items():
+                centre_scores[key][failing] = value
     centred = ~dropped_mask(drop_reasons(centre_scores, settings), count)
     mask = torch.as_tensor(centred)
     chosen = params[torch.as_tensor(medoids)].with_rows(mask, centres[mask])

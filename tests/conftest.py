@@ -124,6 +124,15 @@ def open_body():
     return load_open_body()
 
 
+@pytest.fixture(scope="module")
+def ottoman(tmp_path_factory):
+    """A plain 45 cm block, shallower than the thighs: only its top is near a seated body."""
+    from chairs_gen.objects import load_object
+
+    return load_object(write_urdf(tmp_path_factory.mktemp("ottoman") / "o.urdf",
+                                  '<link name="seat"><visual><geometry><box size="0.36 0.5 0.45"/></geometry></visual></link>'))
+
+
 def sitting_params(model, obj, state=None, sink: float = 0.0, batch: int = 1, forward: float = 0.0):
     """A person sitting upright on `obj`: hips at 90 degrees, knees at 70 (feet forward of the
     chair's legs), arms out to the sides, the gluteus resting on the sitting surface (then lowered

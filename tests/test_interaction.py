@@ -19,16 +19,6 @@ def chair():
     return generate_object("dining_chair", seed=1)
 
 
-@pytest.fixture(scope="module")
-def ottoman(tmp_path_factory):
-    """A plain 45 cm block, shallower than the thighs: only its top is near a seated body."""
-    from chairs_gen.objects import load_object
-    from conftest import write_urdf
-
-    return load_object(write_urdf(tmp_path_factory.mktemp("ottoman") / "o.urdf",
-                                  '<link name="seat"><visual><geometry><box size="0.36 0.5 0.45"/></geometry></visual></link>'))
-
-
 def exact_inside(points: np.ndarray, meshes) -> np.ndarray:
     return np.min([pcu.signed_distance_to_mesh(points, m.vertices, m.faces)[0] for m in meshes], axis=0) < 0
 
@@ -176,3 +166,29 @@ def test_removal_leaves_a_clean_pose_unchanged(open_body):
     fixed = remove_penetration(clean, open_body, chair, chair.default_state, RemovalConfig(steps=5))
     moved = (open_body(fixed).vertices - open_body(clean).vertices).norm(dim=-1)
     assert float(moved.max()) < 1e-3
+
+
+def test_move_into_contact_lowers_a_floating_body_onto_a_flat_seat(open_body, ottoman):
+    from chairs_gen.interaction.removal import move_into_contact
+
+    base = sitting_params(open_body, ottoman)
+    # floating 4 and 7 cm (nearer than the calves, which hang 9 cm before its front), resting, sunk 3 cm
+    lifts = torch.tensor([0.04, 0.07, 0.0, -0.03])
+    params = base.map(lambda t: t.expand(4, *t.shape[1:]).clone())
+    params.transl[:, 2] += lifts
+    state = ottoman.default_state
+    before = score_interactions(open_body(params).vertices, open_body.faces, ottoman, state)
+    moved = move_into_contact(params, open_body, ottoman, state, gap=0.005)
+    after = score_interactions(open_body(moved).vertices, open_body.faces, ottoman, state)
+    floating = slice(0, 2)
+    # the nearest vertex (the seat of the pants) is over the flat top, whose normal is +z: the body
+    # comes straight down by its distance less the gap, and ends that gap above the top
+    drop = params.transl[floating] - moved.transl[floating]
+    torch.testing.assert_close(drop[:, :2], torch.zeros(2, 2), atol=1e-4, rtol=0)
+    torch.testing.assert_close(drop[:, 2], before.contact_value[floating] - 0.005, atol=1e-4, rtol=0)
+    torch.testing.assert_close(after.contact_value[floating], torch.full((2,), 0.005), atol=1.5e-3, rtol=0)
+    assert (after.contact[floating] == 1).all() and (after.body_penetration_max[floating] < 0.005).all()
+    # a body already touching, or inside, is left where it is; no pose changes
+    torch.testing.assert_close(moved.transl[2:], params.transl[2:])
+    for name in ("global_orient", "body_pose", "betas"):
+        assert torch.equal(getattr(moved, name), getattr(params, name))

@@ -594,3 +594,29 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     assert result.returncode == 0 and rrd.stat().st_size > 10_000, result.stderr
     bad = run_cli("data", "view", str(data), "--object", "nope", "--rrd", str(rrd))
     assert bad.returncode == 2 and "no object 'nope'" in bad.stderr
+
+
+def test_a_centre_floating_off_the_seat_is_moved_back_to_it(open_body, ottoman):
+    from conftest import sitting_params
+
+    from chairs_gen.eval.metrics import BODY_JOINTS
+    from chairs_gen.sampling import centre_bodies, drop_reasons, score_samples
+
+    # three candidates sitting 4 cm above the seat, their cluster's centre with them: it fails the
+    # 2 cm contact threshold only, and is brought down to touch (a rigid move) rather than dropped
+    base = sitting_params(open_body, ottoman)
+    params = base.map(lambda t: t.expand(3, *t.shape[1:]).clone())
+    params.transl[:, 2] += 0.04
+    state = ottoman.default_state
+    settings = SampleSettings()
+    with torch.no_grad():
+        joints = open_body(params).joints[:, :BODY_JOINTS]
+    scores = score_samples(open_body, params, ottoman, state)
+    assert drop_reasons(scores, settings)["no_contact"].all()
+    chosen, chosen_scores, centred = centre_bodies(params, scores, joints, [0], open_body, ottoman, state, settings)
+    assert centred.tolist() == [True]
+    assert float(chosen_scores["contact_value"][0]) < 0.01 and float(chosen_scores["body_penetration_max"][0]) < 0.005
+    assert 0.02 < float(params.transl[0, 2] - chosen.transl[0, 2]) < 0.045  # down, by about the gap it had
+    rescored = score_samples(open_body, chosen, ottoman, state)
+    for name, value in rescored.items():  # the scores returned are the kept body's own
+        np.testing.assert_allclose(chosen_scores[name], value, atol=1e-6)

@@ -12,6 +12,9 @@
    and a contact term that keeps the body touching where it touched (the closest of the vertices
    that were inside or within 2 cm stays within `margin` of the surface).
 A body without penetration is returned unchanged.
+
+`move_into_contact` is for the other failure, a body floating just off the object: a rigid move
+along the surface normal at its nearest vertex, no optimisation.
 """
 
 from __future__ import annotations
@@ -104,3 +107,19 @@ def remove_penetration(params: BodyParams, model: BodyModel, obj: ArticulatedObj
         loss.backward()
         optimiser.step()
     return moved().detach()
+
+
+def move_into_contact(params: BodyParams, model: BodyModel, obj: ArticulatedObject, state,
+                      gap: float = 0.005) -> BodyParams:
+    """Bodies translated, each rigidly, toward the object until their vertex nearest it lies `gap`
+    from its surface: along the SDF's gradient at that vertex (the surface normal of its closest
+    point), by its distance less `gap`. A body already within `gap`, or inside, is unchanged; the
+    pose is untouched, so what moved can still penetrate elsewhere (score it again)."""
+    params = params.detach()
+    _, distance, direction = _penetration(model, params, obj, state)
+    nearest = distance.argmin(1)  # (K,)
+    rows = torch.arange(params.batch_size, device=distance.device)
+    approach = (distance[rows, nearest] - gap).clamp(min=0)  # (K,)
+    shift = -approach[:, None] * direction[rows, nearest]
+    return BodyParams(params.transl + shift, params.global_orient, params.body_pose, params.left_hand_pose,
+                      params.right_hand_pose, params.betas)
