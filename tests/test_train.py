@@ -160,14 +160,15 @@ def test_bad_recipes_are_one_line_errors(tiny, tmp_path):
     assert result.returncode == 2 and "a diffusion recipe, not prior" in result.stderr
 
 
-@pytest.mark.parametrize("encoder_norm, port", [("batch", 29533), ("layer", 29534)])
-def test_two_ddp_processes_give_the_gradient_of_one(tiny, tmp_path, encoder_norm, port):
+@pytest.mark.parametrize("encoder_norm", ["batch", "layer"])
+def test_two_ddp_processes_give_the_gradient_of_one(tiny, tmp_path, encoder_norm):
     script = str(ROOT / "tests" / "ddp_gradients.py")
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     single = subprocess.run([sys.executable, script, str(SMOKE), str(tiny), str(tmp_path / "one.safetensors"), "8",
                              encoder_norm], capture_output=True, text=True, env=env)
     assert single.returncode == 0, single.stderr
-    double = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", f"--master_port={port}",
+    double = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
+                             "--standalone",  # a free port of its own: a fixed one may still be held
                              script, str(SMOKE), str(tiny), str(tmp_path / "two.safetensors"), "8", encoder_norm],
                             capture_output=True, text=True, env=env)
     assert double.returncode == 0, double.stderr[-2000:]
