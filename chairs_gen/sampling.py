@@ -315,7 +315,9 @@ def cluster_centres(params: BodyParams, joints: torch.Tensor, medoids: list[int]
     is the one of least squared distance). A centre that loses all its members stays where it was.
     `weights` (K,): how much each candidate counts (`candidate_weights`; default: each alike).
     Measured: 0.1-0.6 mm better coverage and 0.4-2.4 mm better precision than the plain means, on
-    the same candidates, in three replays (docs/results.md, 2026-12-21 17:58)."""
+    the same candidates, in three replays (docs/results.md, 2026-12-21 17:58); since floating centres
+    are moved back onto the object, plain k-means rounds cover 0.1-0.3 mm better but are 0.8-1.4 mm
+    less precise (three replays, 2026-12-23), so the medians stay."""
     mean_weights = cluster_weights(joints, medoids, weights)
     centres = params.weighted_mean(mean_weights)
     for _ in range(rounds):
