@@ -663,7 +663,7 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--seed", type=int, default=0)
     synth.add_argument("--split", action="append", choices=["train", "val", "test"],
                        help="build only this split's objects (repeatable; default: all): each shard is the one "
-                            "the full build writes, and a later run without --split completes the dataset")
+                            "the full build writes, and a later run (another --split, or none) adds to the dataset")
     synth.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
                        help="processes generating object shards in parallel, sharing the torch threads "
                             "(default: min(2, CPUs)); the result is deterministic by seed for a given number "

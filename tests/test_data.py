@@ -85,6 +85,11 @@ def test_one_split_alone_writes_the_full_builds_shards(dataset, open_body, tmp_p
         with np.load(alone / shard["file"]) as a, np.load(dataset / shard["file"]) as b:
             for key in ("transl", "body_pose", "joint_values"):
                 np.testing.assert_array_equal(a[key], b[key])
+    # a second split's run into the same folder adds to the manifest, not replaces it
+    other = next(o["split"] for o in full["objects"] if o["split"] != last["split"])
+    both = synthesize_dataset("chairs-like", alone, open_body, objects=4, per_object=3, seed=1, splits=[other])
+    assert both["objects"] == [o for o in full["objects"] if o["split"] in (last["split"], other)]
+    assert both["counts"] == {s: n if s in (last["split"], other) else 0 for s, n in full["counts"].items()}
     with pytest.raises(ChairsGenError, match="no test split"):  # couch-like is all training objects
         synthesize_dataset("couch-like", tmp_path / "couch", open_body, objects=1, per_object=3, splits=["test"])
 

@@ -159,10 +159,11 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
                        progress: Callable[[str], None] | None = None) -> dict:
     """Write (or resume) a prepared synthetic dataset; returns its manifest.
 
-    `splits` (default: all) limits the run to those splits' objects, and the manifest to them: each
-    object's shard is seeded by its place in the whole recipe, so it is the one a full build writes,
-    and a later run without `splits` completes the dataset around it (the test split alone is all
-    `evaluate` reads, a fifth of the chairs-like work).
+    `splits` (default: all) limits the run to those splits' objects: each object's shard is seeded
+    by its place in the whole recipe, so it is the one a full build writes, and a later run (another
+    split, or none) completes the dataset around it (the test split alone is all `evaluate` reads, a
+    fifth of the chairs-like work). The manifest lists every object of the recipe whose shard is in
+    `out`, so that one split's run does not drop an earlier run's split from it.
 
     With `workers` > 1, objects are generated in that many processes that split the torch threads
     between them (one each on 2 cores): the engine's many small tensor ops use a second thread
@@ -216,8 +217,10 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
                 future.result()  # a worker's error stops the run; completed shards stay
                 if progress:
                     progress(futures[future])
+    listed = [pair for index, pair in enumerate(pairs)
+              if index in wanted or (out / "shards" / f"{pair[0].name}.npz").exists()]
     entries, shards = [], []
-    for obj, split in (pairs[index] for index in wanted):
+    for obj, split in listed:
         shard = out / "shards" / f"{obj.name}.npz"
         with np.load(shard, allow_pickle=False) as data:
             programs, n = sorted(set(data["program"].tolist())), len(data["transl"])
