@@ -217,11 +217,11 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
                 future.result()  # a worker's error stops the run; completed shards stay
                 if progress:
                     progress(futures[future])
-    listed = [pair for index, pair in enumerate(pairs)
-              if index in wanted or (out / "shards" / f"{pair[0].name}.npz").exists()]
     entries, shards = [], []
-    for obj, split in listed:
+    for obj, split in pairs:  # this run's objects, all written now, and any earlier run's
         shard = out / "shards" / f"{obj.name}.npz"
+        if not shard.exists():
+            continue
         with np.load(shard, allow_pickle=False) as data:
             programs, n = sorted(set(data["program"].tolist())), len(data["transl"])
         entries.append(object_entry(obj, split, programs))
