@@ -20,6 +20,16 @@ from chairs_gen import __version__
 from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 
 
+class _ListOption(argparse.Action):
+    """A list option (nargs "*" or "+") that may also be given more than once: `--set a=1 --set b=2`
+    reads as `--set a=1 b=2` (argparse's own nargs keeps only the last use, silently). The default
+    stands only while the option is not given: `--variant filtered` is that one variant."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = getattr(namespace, self.dest)
+        setattr(namespace, self.dest, [*([] if given is self.default or given is None else given), *values])
+
+
 def _load(args):
     from chairs_gen.objects import load_object
 
@@ -518,7 +528,7 @@ def _at_least_one(text: str) -> float:
 
 def _object_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("path", help="URDF file, object folder (object.urdf + object.json) or mesh (OBJ/PLY/STL/GLB)")
-    parser.add_argument("--state", nargs="*", metavar="NAME=VALUE", default=[],
+    parser.add_argument("--state", nargs="*", action=_ListOption, metavar="NAME=VALUE", default=[],
                         help="articulation state (rad or m); unnamed joints stay at their default")
     parser.add_argument("--up-axis", default="z", choices=["x", "y", "z", "-x", "-y", "-z"],
                         help="mesh axis that points up (plain meshes; default z)")
@@ -606,7 +616,8 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--out", required=True, help="output folder")
     gen.add_argument("--n", type=_positive_int, required=True, help="number of objects")
     gen.add_argument("--seed", type=_non_negative_int, default=0, help="random seed (same seed, same objects)")
-    gen.add_argument("--family", nargs="+", choices=sorted(FAMILIES), help="families to cycle through (default: all)")
+    gen.add_argument("--family", nargs="+", action=_ListOption, choices=sorted(FAMILIES),
+                     help="families to cycle through (default: all)")
     _quiet_argument(gen)
     gen.set_defaults(func=cmd_objects_generate, folder_outputs=("out",))
 
@@ -711,7 +722,8 @@ def build_parser() -> argparse.ArgumentParser:
     defaults = SampleSettings()  # one source of the sampling defaults
     sample.add_argument("--object", required=True, help="URDF, object folder, mesh (OBJ/PLY/STL/GLB) or "
                                                         "DATASET_DIR:OBJECT_ID of a prepared dataset")
-    sample.add_argument("--state", nargs="*", metavar="NAME=VALUE", default=[], help="articulation state (rad or m)")
+    sample.add_argument("--state", nargs="*", action=_ListOption, metavar="NAME=VALUE", default=[],
+                        help="articulation state (rad or m)")
     sample.add_argument("--up-axis", default="z", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: up axis")
     sample.add_argument("--front-axis", default="x", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: front axis")
     sample.add_argument("--scale", type=_positive_float, default=1.0, help="meshes: multiply coordinates by this")
@@ -783,7 +795,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--data", required=True, help="prepared dataset folder")
     evaluate.add_argument("--split", default="test", choices=["train", "val", "test"])
     evaluate.add_argument("--n", type=_positive_int, default=32, help="samples per object")
-    evaluate.add_argument("--variant", nargs="*", default=["plain", "guided", "filtered", "guided+filtered"],
+    evaluate.add_argument("--variant", nargs="*", action=_ListOption,
+                          default=["plain", "guided", "filtered", "guided+filtered"],
                           choices=["plain", "guided", "filtered", "guided+filtered"])
     evaluate.add_argument("--prior", help="interaction prior checkpoint (adds the prior score; the filter ranks by it)")
     _sampling_arguments(evaluate)  # for every variant
@@ -798,11 +811,11 @@ def build_parser() -> argparse.ArgumentParser:
     comp = commands.add_parser("compare", help="compare runs on the same objects, seeds and sample counts",
                                description="Evaluate several checkpoints on the same data and write report.md "
                                            "(one table, best values marked), PNG plots and one .rrd.")
-    comp.add_argument("--run", nargs="+", required=True, metavar="NAME=CHECKPOINT")
+    comp.add_argument("--run", nargs="+", action=_ListOption, required=True, metavar="NAME=CHECKPOINT")
     comp.add_argument("--data", required=True)
     comp.add_argument("--split", default="test", choices=["train", "val", "test"])
     comp.add_argument("--n", type=_positive_int, default=16)
-    comp.add_argument("--variant", nargs="*", default=["plain", "guided+filtered"],
+    comp.add_argument("--variant", nargs="*", action=_ListOption, default=["plain", "guided+filtered"],
                       choices=["plain", "guided", "filtered", "guided+filtered"])
     comp.add_argument("--prior", help="interaction prior checkpoint for every run (adds the prior score; the filter "
                                       "ranks by it)")
@@ -829,8 +842,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--init", metavar="CHECKPOINT",
                        help="diffusion only: start from this checkpoint's weights and tokenizer (e.g. the shipped "
                             "chairs_gen/assets/models/diffusion) with a new optimiser and schedule")
-    train.add_argument("--set", nargs="*", default=[], metavar="TABLE.KEY=VALUE",
-                       help="override recipe values, e.g. train.steps=200 train.batch_size=16")
+    train.add_argument("--set", nargs="*", action=_ListOption, default=[], metavar="TABLE.KEY=VALUE",
+                       help="override recipe values, e.g. train.steps=200 train.batch_size=16 (repeatable)")
     _quiet_argument(train)
     train.set_defaults(func=cmd_train, folder_outputs=("out",))
     ensemble = commands.add_parser("ensemble", help="combine interaction priors trained from different seeds into one",

@@ -52,6 +52,30 @@ def test_generate_restricted_to_families(tmp_path):
     assert bad.returncode == 2
 
 
+def test_list_options_add_up_when_given_more_than_once(tmp_path):
+    from chairs_gen.cli import build_parser
+    from chairs_gen.objects.procedural import generate_object, write_object
+
+    parser = build_parser()
+    train = parser.parse_args(["train", "diffusion", "--config", "c.toml", "--set", "train.steps=10",
+                               "--set", "train.lr=1e-4", "train.seed=3"])
+    assert train.set == ["train.steps=10", "train.lr=1e-4", "train.seed=3"]
+    assert parser.parse_args(["train", "diffusion", "--config", "c.toml"]).set == []
+    compare = ["compare", "--data", "d", "--out", "o", "--run", "a=x", "--run", "b=y"]
+    assert parser.parse_args(compare).run == ["a=x", "b=y"]
+    # a default list is replaced, not added to
+    assert parser.parse_args([*compare, "--variant", "plain", "--variant", "guided"]).variant == ["plain", "guided"]
+    evaluate = ["evaluate", "--checkpoint", "c", "--data", "d"]
+    assert parser.parse_args([*evaluate, "--variant", "filtered"]).variant == ["filtered"]
+    assert parser.parse_args(evaluate).variant == ["plain", "guided", "filtered", "guided+filtered"]
+    assert parser.parse_args(evaluate).variant == ["plain", "guided", "filtered", "guided+filtered"]  # untouched
+    # as a user runs it: both joints of a state given flag by flag are set
+    folder = write_object(generate_object("office_chair", 0), tmp_path)
+    result = run_cli("objects", "info", str(folder), "--json", "--state", "seat_lift=0.02", "--state", "back_recline=0.2")
+    values = {joint["name"]: joint.get("value") for joint in json.loads(result.stdout)["joints"]}
+    assert values["seat_lift"] == pytest.approx(0.02) and values["back_recline"] == pytest.approx(0.2)
+
+
 def test_view_writes_a_verified_recording_with_a_sweep(tmp_path):
     from chairs_gen.objects.procedural import generate_object, write_object
 
