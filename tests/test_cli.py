@@ -67,8 +67,8 @@ def test_list_options_add_up_when_given_more_than_once(tmp_path):
     assert parser.parse_args([*compare, "--variant", "plain", "--variant", "guided"]).variant == ["plain", "guided"]
     evaluate = ["evaluate", "--checkpoint", "c", "--data", "d"]
     assert parser.parse_args([*evaluate, "--variant", "filtered"]).variant == ["filtered"]
+    # and the default list itself is left as it was by the parse before
     assert parser.parse_args(evaluate).variant == ["plain", "guided", "filtered", "guided+filtered"]
-    assert parser.parse_args(evaluate).variant == ["plain", "guided", "filtered", "guided+filtered"]  # untouched
     # as a user runs it: both joints of a state given flag by flag are set
     folder = write_object(generate_object("office_chair", 0), tmp_path)
     result = run_cli("objects", "info", str(folder), "--json", "--state", "seat_lift=0.02", "--state", "back_recline=0.2")
