@@ -48,11 +48,16 @@ def object_entry(obj, split: str, programs: list[str]) -> dict:
             "joints": obj.joint_names, "programs": sorted(programs)}
 
 
+def shard_path(directory: str | os.PathLike, shard_id: str) -> Path:
+    """Where a prepared dataset keeps one shard: `DIR/shards/<id>.npz`."""
+    return Path(directory) / "shards" / f"{shard_id}.npz"
+
+
 def write_shard(directory: str | os.PathLike, object_id: str, split: str, arrays: dict[str, np.ndarray]) -> dict:
     """Write `shards/<object_id>.npz` atomically; returns the manifest's shard record."""
     if len(arrays["joint_values"]) > 0 and arrays["joint_values"].shape[1] > MAX_JOINTS:
         raise ChairsGenError(f"{object_id}: {arrays['joint_values'].shape[1]} joints; at most {MAX_JOINTS} are supported")
-    save_npz(Path(directory) / "shards" / f"{object_id}.npz", **arrays)
+    save_npz(shard_path(directory, object_id), **arrays)
     return shard_entry(object_id, split, len(arrays["transl"]))
 
 

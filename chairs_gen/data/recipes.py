@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from chairs_gen.body.model import BodyModel
-from chairs_gen.data.prepared import object_entry, shard_entry, split_by_object, write_manifest
+from chairs_gen.data.prepared import object_entry, shard_entry, shard_path, split_by_object, write_manifest
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.files import save_npz
 from chairs_gen.interaction.synth import PROGRAMS, Synthesizer, applicable_programs
@@ -194,7 +194,7 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
         object_dir = out / "objects" / obj.name
         if not (object_dir / "object.urdf").exists():
             write_object(obj, out / "objects")
-        shard = out / "shards" / f"{obj.name}.npz"
+        shard = shard_path(out, obj.name)
         if shard.exists():  # completed shards are kept: the run resumes after them
             if progress:
                 progress(obj.name)
@@ -219,7 +219,7 @@ def synthesize_dataset(recipe_name: str, out: str | os.PathLike, body: BodyModel
                     progress(futures[future])
     entries, shards = [], []
     for obj, split in pairs:  # this run's objects, all written now, and any earlier run's
-        shard = out / "shards" / f"{obj.name}.npz"
+        shard = shard_path(out, obj.name)
         if not shard.exists():
             continue
         with np.load(shard, allow_pickle=False) as data:
