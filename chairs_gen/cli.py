@@ -672,8 +672,8 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--objects", type=_positive_int, help="number of objects (recipe default)")
     synth.add_argument("--per-object", type=_positive_int, help="interactions per object (recipe default)")
     synth.add_argument("--seed", type=int, default=0)
-    synth.add_argument("--split", action="append", choices=["train", "val", "test"],
-                       help="build only this split's objects (repeatable; default: all): each shard is the one "
+    synth.add_argument("--split", nargs="+", action=_ListOption, choices=["train", "val", "test"],
+                       help="build only these splits' objects (repeatable; default: all): each shard is the one "
                             "the full build writes, and a later run (another --split, or none) adds to the dataset")
     synth.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
                        help="processes generating object shards in parallel, sharing the torch threads "

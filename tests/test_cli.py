@@ -61,6 +61,9 @@ def test_list_options_add_up_when_given_more_than_once(tmp_path):
                                "--set", "train.lr=1e-4", "train.seed=3"])
     assert train.set == ["train.steps=10", "train.lr=1e-4", "train.seed=3"]
     assert parser.parse_args(["train", "diffusion", "--config", "c.toml"]).set == []
+    synth = ["data", "synth", "--recipe", "chairs-like", "--out", "o", "--split", "val", "--split", "test", "train"]
+    assert parser.parse_args(synth).split == ["val", "test", "train"]
+    assert parser.parse_args(synth[:6]).split is None  # every split
     compare = ["compare", "--data", "d", "--out", "o", "--run", "a=x", "--run", "b=y"]
     assert parser.parse_args(compare).run == ["a=x", "b=y"]
     # a default list is replaced, not added to
