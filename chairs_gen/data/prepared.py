@@ -62,7 +62,8 @@ def write_shard(directory: str | os.PathLike, object_id: str, split: str, arrays
 
 
 def shard_entry(object_id: str, split: str, count: int) -> dict:
-    return {"file": f"shards/{object_id}.npz", "object_id": object_id, "split": split, "count": count}
+    """The manifest's record of one shard; its "file" is relative to the dataset folder, "/"-separated."""
+    return {"file": shard_path("", object_id).as_posix(), "object_id": object_id, "split": split, "count": count}
 
 
 def write_manifest(directory: str | os.PathLike, dataset: str, objects: list[dict], shards: list[dict], *,
