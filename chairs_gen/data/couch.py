@@ -39,9 +39,9 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from chairs_gen.body.model import BodyModel
-from chairs_gen.data.prepared import object_entry, shard_entry, shard_path, write_manifest
+from chairs_gen.data.prepared import object_entry, write_manifest, write_shard
 from chairs_gen.errors import ChairsGenError, ChairsGenWarning
-from chairs_gen.files import UnsafePickleError, load_restricted_pickle, save_npz
+from chairs_gen.files import UnsafePickleError, load_restricted_pickle
 from chairs_gen.objects.articulated import ArticulatedObject, Part
 from chairs_gen.objects.procedural import write_object
 
@@ -239,8 +239,7 @@ def prepare_couch(root: str | os.PathLike, out: str | os.PathLike, body: BodyMod
         for split in splits:  # one shard per (object, split): COUCH splits by sequence
             rows = data["split"] == split
             shard_id = name if len(splits) == 1 else f"{name}_{split}"
-            save_npz(shard_path(out, shard_id), **{k: v[rows] for k, v in arrays.items()})
-            shard = shard_entry(shard_id, split, int(rows.sum()))
+            shard = write_shard(out, shard_id, split, {k: v[rows] for k, v in arrays.items()})
             shards.append({**shard, "object_id": name})
         entries.append(object_entry(obj, splits[0] if len(splits) == 1 else "+".join(splits),
                                     sorted(set(data["action"].tolist()))))

@@ -53,12 +53,13 @@ def shard_path(directory: str | os.PathLike, shard_id: str) -> Path:
     return Path(directory) / "shards" / f"{shard_id}.npz"
 
 
-def write_shard(directory: str | os.PathLike, object_id: str, split: str, arrays: dict[str, np.ndarray]) -> dict:
-    """Write `shards/<object_id>.npz` atomically; returns the manifest's shard record."""
+def write_shard(directory: str | os.PathLike, shard_id: str, split: str, arrays: dict[str, np.ndarray]) -> dict:
+    """Write `shards/<shard_id>.npz` atomically (the id is the object's, or, where an object has one
+    shard per split, that shard's); returns the manifest's shard record."""
     if len(arrays["joint_values"]) > 0 and arrays["joint_values"].shape[1] > MAX_JOINTS:
-        raise ChairsGenError(f"{object_id}: {arrays['joint_values'].shape[1]} joints; at most {MAX_JOINTS} are supported")
-    save_npz(shard_path(directory, object_id), **arrays)
-    return shard_entry(object_id, split, len(arrays["transl"]))
+        raise ChairsGenError(f"{shard_id}: {arrays['joint_values'].shape[1]} joints; at most {MAX_JOINTS} are supported")
+    save_npz(shard_path(directory, shard_id), **arrays)
+    return shard_entry(shard_id, split, len(arrays["transl"]))
 
 
 def shard_entry(object_id: str, split: str, count: int) -> dict:
