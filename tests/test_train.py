@@ -20,7 +20,7 @@ from tiny_data import write_tiny_dataset
 from chairs_gen.errors import ChairsGenError
 from chairs_gen.models.pose_diffusion import PoseDiffusion
 from chairs_gen.train import run_training
-from chairs_gen.train.checkpoint import CheckpointError, check_fits, load_weights_into, read_config
+from chairs_gen.train.checkpoint import CheckpointError, check_fits, load_checkpoint, load_weights_into, read_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "training" / "smoke.toml"
@@ -177,6 +177,21 @@ def test_two_ddp_processes_give_the_gradient_of_one(tiny, tmp_path, encoder_norm
     assert any("running_var" in name for name in one) == (encoder_norm == "batch")
     for name in one:
         torch.testing.assert_close(two[name], one[name], rtol=1e-4, atol=1e-6, msg=name)
+
+
+def test_torchrun_training_reports_once_and_saves_the_run(tiny, tmp_path):
+    """The README's data-parallel command: every rank trains, one reports and writes."""
+    out = tmp_path / "ddp"
+    result = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+                             "-m", "chairs_gen.train", "diffusion", "--config", str(SMOKE), "--data", str(tiny),
+                             "--out", str(out), "--set", "train.steps=6", "train.validate=false"],
+                            capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert result.returncode == 0, result.stderr[-2000:]
+    reports = [line for line in result.stdout.splitlines() if line.startswith("last: ")]
+    assert len(reports) == 1 and reports[0].startswith("last: step 6,"), result.stdout
+    assert max(losses(out)) == 6
+    model, config = load_checkpoint(out / "checkpoint", "diffusion")  # rebuilt and checked against its weights
+    assert isinstance(model, PoseDiffusion) and config["kind"] == "diffusion"
 
 
 def test_overrides_reach_nested_tables():

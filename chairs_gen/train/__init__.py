@@ -12,7 +12,8 @@ from chairs_gen.train.config import KINDS, Recipe, load_recipe
 def run_training(kind: str, config: str | Path, *, data: str | None = None, out: str | Path | None = None,
                  resume: bool = False, init: str | Path | None = None, progress: bool = True,
                  overrides: dict | None = None) -> dict:
-    """Train `kind` with the recipe at `config`; returns the last logged metrics. `init`: a
+    """Train `kind` with the recipe at `config`; returns the last logged metrics (on the main
+    process; {} on the others, so a torchrun run reports them once). `init`: a
     diffusion checkpoint (a shipped model will do) whose weights and tokenizer the run starts
     from, with a new optimiser and schedule (`DiffusionTask.initialise_from`)."""
     import torch
@@ -44,10 +45,11 @@ def run_training(kind: str, config: str | Path, *, data: str | None = None, out:
             if world.main:
                 added = f"; new (kept at their initialisation): {', '.join(new)}" if new else ""
                 print(f"initialised from {init}{added}")
-        trainer = Trainer(recipe, task, out, world, progress=progress)
+        trainer = Trainer(recipe, task, out, world, progress=progress and world.main)
         if resume:
             trainer.resume()
-        return trainer.run()
+        metrics = trainer.run()
+        return metrics if world.main else {}
     finally:
         close_world(world)
 
