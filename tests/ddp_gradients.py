@@ -35,7 +35,7 @@ if __name__ == "__main__":
     main(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5])
     # Leave without the interpreter's teardown: on the 2-core VM, 5 of 64 two-process runs aborted
     # there (rank 1, after main() had returned on both ranks: "terminate called without an active
-    # exception" in a C++ destructor, no Python frame; none of the next 200; docs/results.md,
+    # exception" in a C++ destructor, no Python frame; none of the next 230; docs/results.md,
     # 2026-12-24 10:07). The gradients are written and the group destroyed by then; the teardown
     # is torch's, not what this tests.
     sys.stdout.flush()
