@@ -190,8 +190,8 @@ def test_torchrun_training_reports_once_and_saves_the_run(tiny, tmp_path):
     reports = [line for line in result.stdout.splitlines() if line.startswith("last: ")]
     assert len(reports) == 1 and reports[0].startswith("last: step 6,"), result.stdout
     assert max(losses(out)) == 6
-    model, config = load_checkpoint(out / "checkpoint", "diffusion")  # rebuilt and checked against its weights
-    assert isinstance(model, PoseDiffusion) and config["kind"] == "diffusion"
+    model, _ = load_checkpoint(out / "checkpoint", "diffusion")  # the kind, and the weights against the config
+    assert isinstance(model, PoseDiffusion)
 
 
 def test_overrides_reach_nested_tables():

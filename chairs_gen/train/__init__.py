@@ -45,7 +45,7 @@ def run_training(kind: str, config: str | Path, *, data: str | None = None, out:
             if world.main:
                 added = f"; new (kept at their initialisation): {', '.join(new)}" if new else ""
                 print(f"initialised from {init}{added}")
-        trainer = Trainer(recipe, task, out, world, progress=progress and world.main)
+        trainer = Trainer(recipe, task, out, world, progress=progress)
         if resume:
             trainer.resume()
         metrics = trainer.run()
