@@ -2,14 +2,13 @@
 this script (`torchrun --nproc_per_node=2 tests/ddp_gradients.py ...` or plain python); rank 0
 writes them, with the batch norms' running statistics. Used by test_train.py to compare 2 processes with 1."""
 
-import os
 import sys
 
 import torch
 from safetensors.torch import save_file
 
 from chairs_gen.train.config import load_recipe
-from chairs_gen.train.distributed import close_world, init_world
+from chairs_gen.train.distributed import close_world, exit_skipping_teardown, init_world
 from chairs_gen.train.loop import Trainer
 from chairs_gen.train.tasks import build_task
 
@@ -33,11 +32,4 @@ def main(recipe_path: str, data: str, out: str, global_batch: int, encoder_norm:
 
 if __name__ == "__main__":
     main(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5])
-    # Leave without the interpreter's teardown: on the 2-core VM, 5 of 64 two-process runs aborted
-    # there (rank 1, after main() had returned on both ranks: "terminate called without an active
-    # exception" in a C++ destructor, no Python frame; none of the next 230; docs/results.md,
-    # 2026-12-24 10:07). The gradients are written and the group destroyed by then; the teardown
-    # is torch's, not what this tests.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
+    exit_skipping_teardown(0)  # the gradients are written; the teardown is torch's, not what this tests

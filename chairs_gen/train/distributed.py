@@ -9,7 +9,9 @@ different number of processes see the same samples in the same global batches.
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
+from typing import NoReturn
 
 import numpy as np
 import torch
@@ -72,3 +74,15 @@ def mean_over_ranks(values: dict[str, float], world: World) -> dict[str, float]:
 def barrier(world: World) -> None:
     if world.size > 1:
         dist.barrier()
+
+
+def exit_skipping_teardown(code: int = 0) -> NoReturn:
+    """Flush the standard streams and leave the process by `os._exit(code)`, without the
+    interpreter's teardown. For the end of a torchrun process, once its files are written and its
+    process group destroyed: two gloo processes running the Trainer aborted in that teardown in 5
+    of 64 runs on the 2-core VM, always after all their work ("terminate called without an active
+    exception" in a C++ destructor, no Python frame; none of the next 230; docs/results.md,
+    2026-12-24 10:07), which torchrun reports as a failed run."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
