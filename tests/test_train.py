@@ -330,7 +330,7 @@ def test_the_translation_weight_scales_the_placement_error_alone(tiny):
 
         class ExactButTransl(torch.nn.Module):
             def forward(self, x_t, t, condition, **kwargs):
-                return draws["noise"].flatten(0, 1) + tok.translation.float()
+                return draws["noise"] + tok.translation.float()
 
         model.denoiser = ExactButTransl()
         loss, metrics = model(batch, draws)
@@ -338,32 +338,6 @@ def test_the_translation_weight_scales_the_placement_error_alone(tiny):
         assert float(metrics["diffusion_loss"]) == pytest.approx(3 * 4.0 / (entries - 3 + 3 * 4.0))
     with pytest.raises(ChairsGenError, match="translation_weight must be > 0"):
         DiffusionTask(load_recipe(SMOKE, {"model.translation_weight": 0.0}), tiny)
-
-
-def test_noise_draws_average_the_loss_of_each_draw_over_one_encoding(tiny):
-    from chairs_gen.train.config import load_recipe
-    from chairs_gen.train.tasks import DiffusionTask
-
-    task = DiffusionTask(load_recipe(SMOKE, {"model.noise_draws": 3}), tiny)
-    model = task.model.eval()  # batch norm: the same normalisation in every pass
-    batch = task.collate([task.train_set[i] for i in range(4)])
-    draws = model.draws(4, torch.Generator().manual_seed(0))
-    assert draws["t"].shape == (4, 3) and draws["noise"].shape[:2] == (4, 3)
-    assert not torch.equal(draws["noise"][:, 0], draws["noise"][:, 1])
-    # at one draw per sample, a seed draws the (B,) steps it drew before the draws had their own dim
-    single = DiffusionTask(load_recipe(SMOKE), tiny).model.draws(4, torch.Generator().manual_seed(0))
-    steps = torch.randint(0, model.schedule.num_steps, (4,), generator=torch.Generator().manual_seed(0))
-    assert single["t"].shape == (4, 1) and torch.equal(single["t"][:, 0], steps)
-    with torch.no_grad():
-        loss, metrics = model(batch, draws)
-        # each draw on its own: every row weighs the same, so the loss is the mean of the three
-        alone = [model(batch, {k: v[:, j:j + 1] for k, v in draws.items()}) for j in range(3)]
-    head = float(loss - metrics["diffusion_loss"])
-    assert head > 0 and all(float(a[0] - a[1]["diffusion_loss"]) == pytest.approx(head) for a in alone)
-    assert float(metrics["diffusion_loss"]) == pytest.approx(sum(float(a[1]["diffusion_loss"]) for a in alone) / 3)
-    assert len({round(float(a[1]["diffusion_loss"]), 6) for a in alone}) == 3
-    with pytest.raises(ChairsGenError, match="noise_draws must be an integer >= 1"):
-        DiffusionTask(load_recipe(SMOKE, {"model.noise_draws": 0}), tiny)
 
 
 def test_prior_trains_loads_and_evaluates(tiny, tmp_path):

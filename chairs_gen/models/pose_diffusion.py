@@ -72,10 +72,6 @@ class PoseDiffusionConfig:
     # the loss weight of the body translation's 3 entries against each other entry's 1: with 145
     # entries, placement (where the body stands beside a sofa or an armchair) is 2 % of the loss
     translation_weight: float = 1.0
-    # (step, noise) draws per training sample: each object is encoded once and its body denoised at
-    # this many steps, so the PointNet++ encoder (most of a training step's time) serves that many
-    # times the denoiser's samples; the loss is the mean over every draw
-    noise_draws: int = 1
     sampling: dict = field(default_factory=dict)  # SamplingDefaults fields
 
     def __post_init__(self):
@@ -87,8 +83,6 @@ class PoseDiffusionConfig:
             raise ChairsGenError(f"unknown prediction {self.prediction!r}; choose one of {', '.join(PREDICTIONS)}")
         if not self.translation_weight > 0:
             raise ChairsGenError(f"translation_weight must be > 0, got {self.translation_weight}")
-        if not (isinstance(self.noise_draws, int) and self.noise_draws >= 1):
-            raise ChairsGenError(f"noise_draws must be an integer >= 1, got {self.noise_draws!r}")
 
 
 def make_schedule(config: PoseDiffusionConfig) -> NoiseSchedule:
@@ -143,7 +137,7 @@ class PoseDiffusion(nn.Module):
         return self.interactions.index(name)
 
     # ------------------------------------------------------------------ conditioning
-    def condition(self, batch: dict) -> Condition:
+    def condition(self, batch: dict, interaction_drop: Tensor | None = None) -> Condition:
         encoded = self.encoder(batch["points"], batch["normals"], batch["part_labels"], batch.get("fps_indices"))
         tokens, centres = encoded.tokens, encoded.centres
         n = batch["joint_values"].shape[0]
@@ -151,34 +145,27 @@ class PoseDiffusion(nn.Module):
             tokens, centres = tokens.expand(n, -1, -1), centres.expand(n, -1, -1)
         return Condition(object_tokens=tokens, object_centres=centres,
                          joint_values=batch["joint_values"], joint_mask=batch["joint_mask"],
-                         joint_types=batch["joint_types"], interaction=batch["interaction_index"])
+                         joint_types=batch["joint_types"], interaction=batch["interaction_index"],
+                         interaction_drop=interaction_drop)
 
     def draws(self, batch_size: int, generator: torch.Generator) -> dict[str, Tensor]:
-        """The random choices of one training step, for `batch_size` samples of `noise_draws` draws
-        each: every tensor is (batch_size, noise_draws, ...), so a split of the batch along dim 0
-        (data parallel ranks) splits the draws with it. At one draw the values are those of a
-        (batch_size, ...) draw from the same generator."""
-        size = (batch_size, self.config.noise_draws)
-        shape = (*size, self.tokenizer.num_tokens, self.tokenizer.token_dim)
-        return {"t": torch.randint(0, self.schedule.num_steps, size, generator=generator),
+        """The random choices of one training step, for `batch_size` samples."""
+        shape = (batch_size, self.tokenizer.num_tokens, self.tokenizer.token_dim)
+        return {"t": torch.randint(0, self.schedule.num_steps, (batch_size,), generator=generator),
                 "noise": torch.randn(shape, generator=generator),
-                "drop": torch.rand(size, generator=generator) < self.config.condition_dropout,
-                "interaction_drop": torch.rand(size, generator=generator) < self.config.interaction_dropout}
+                "drop": torch.rand(batch_size, generator=generator) < self.config.condition_dropout,
+                "interaction_drop": torch.rand(batch_size, generator=generator) < self.config.interaction_dropout}
 
     def forward(self, batch: dict, draws: dict[str, Tensor]) -> tuple[Tensor, dict]:
-        draws_per_sample = draws["t"].shape[1]
-        flat = {name: value.flatten(0, 1) for name, value in draws.items()}  # row b * draws + k
-        condition = self.condition(batch)
-        repeated = Condition({**{name: value.repeat_interleave(draws_per_sample, 0)
-                                 for name, value in condition.items()},
-                              "interaction_drop": flat["interaction_drop"]})
+        condition = self.condition(batch, draws["interaction_drop"])
         schedule = self.schedule.to(batch["tokens"].device)
-        tokens = batch["tokens"].repeat_interleave(draws_per_sample, 0)
-        loss = diffusion_loss(self.denoiser, schedule, tokens, repeated, mask=self.loss_weights.expand_as(tokens),
-                              t=flat["t"], noise=flat["noise"], drop=flat["drop"], prediction=self.config.prediction)
+        mask = self.loss_weights.expand_as(batch["tokens"])
+        loss = diffusion_loss(self.denoiser, schedule, batch["tokens"], condition, mask=mask,
+                              t=draws["t"], noise=draws["noise"], drop=draws["drop"],
+                              prediction=self.config.prediction)
         if self.interaction_head is None:
             return loss, {}
-        head_loss, metrics = self.interaction_head.loss(condition)  # it reads the object, not the draws
+        head_loss, metrics = self.interaction_head.loss(condition)
         return loss + head_loss, {"diffusion_loss": loss.detach(), **metrics}
 
     @torch.no_grad()
