@@ -568,7 +568,8 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                              "score) times, leaning toward the data-like ones (0: all alike; default %(default)g)")
     parser.add_argument("--repair", action="store_true", default=defaults.repair,
                         help="move the candidates that the filter would drop for penetration out of the object "
-                             "(50 steps of penetration removal) and keep them in the pool where they then pass")
+                             "(50 steps of penetration removal), those it would drop only for floating up to 10 cm "
+                             "off it back to it (a rigid shift), and keep them in the pool where they then pass")
 
 
 def _sampling_arguments(parser: argparse.ArgumentParser) -> None:

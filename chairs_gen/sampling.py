@@ -85,8 +85,9 @@ class SampleSettings:
     # 9.3 cm, coverage as good or better, and the spread (APD) nearer the data's, 1.0x against 1.05-1.07x
     # (0.5: 0.92-0.97x), on the same draws (docs/results.md, 2026-12-21 21:00)
     prior_weight: float = 0.25
-    # with the filter: candidates dropped for penetration are moved out of the object
-    # (`repair_candidates`) and kept in the pool where they then pass, instead of being lost
+    # with the filter: candidates dropped for penetration are moved out of the object, those dropped
+    # only for floating off it moved back to it (`repair_candidates`), and kept in the pool where
+    # they then pass, instead of being lost
     repair: bool = False
     refine: bool = False
     seed: int = 0
@@ -366,6 +367,33 @@ def moved_to_contact(params: BodyParams, body: BodyModel, obj: ArticulatedObject
     return posed_and_scored(move_into_contact(params, body, obj, state), body, obj, state, prior)
 
 
+def penetrating(reasons: dict[str, np.ndarray]) -> np.ndarray:
+    """True where `drop_reasons` drops a body for penetration, either side."""
+    return reasons["penetration_depth"] | reasons["body_penetration"]
+
+
+def mended(params: BodyParams, scores: dict[str, np.ndarray], body: BodyModel, obj: ArticulatedObject,
+           state: torch.Tensor, settings: SampleSettings, prior=None, to_move_out=penetrating,
+           reach: float = math.inf):
+    """The bodies that the filter drops, moved where they may pass and scored again: first those that
+    `to_move_out` picks from their `drop_reasons` moved out of the object (`moved_out`), then those
+    that only float off it, by at most `reach` metres (among them any that moving out lifted off),
+    moved back to it (`moved_to_contact`). Returns the K bodies, their scores and (K,) True where one
+    was moved, passing or not (the caller decides what to keep)."""
+    scores = {k: v.copy() for k, v in scores.items()}
+    touched = np.zeros(params.batch_size, dtype=bool)
+    near_and_detached = lambda reasons: only_detached(reasons) & (scores["contact_value"] <= reach)
+    for failing_of, move in ((to_move_out, moved_out), (near_and_detached, moved_to_contact)):
+        failing = failing_of(drop_reasons(scores, settings))
+        if failing.any():
+            moved, _, moved_scores = move(params[torch.as_tensor(failing)], body, obj, state, prior)
+            params = params.with_rows(torch.as_tensor(failing), moved)
+            for key, value in moved_scores.items():
+                scores[key][failing] = value
+            touched |= failing
+    return params, scores, touched
+
+
 def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: torch.Tensor, medoids: list[int],
                   body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, settings: SampleSettings,
                   prior=None) -> tuple[BodyParams, dict[str, np.ndarray], np.ndarray]:
@@ -381,16 +409,8 @@ def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: tor
     centres = cluster_centres(params, joints, medoids, body,
                               weights=candidate_weights(scores, settings.prior_weight))
     centre_scores = score_samples(body, centres, obj, state, prior)
-    # the failing means alone, each scored once more: those that penetrate (or fail otherwise) moved
-    # out, then those that only float off the object moved back to it
-    for failing_of, move in ((lambda reasons: dropped_mask(reasons, count), moved_out),
-                             (only_detached, moved_to_contact)):
-        failing = failing_of(drop_reasons(centre_scores, settings))
-        if failing.any():
-            moved, _, moved_scores = move(centres[torch.as_tensor(failing)], body, obj, state, prior)
-            centres = centres.with_rows(torch.as_tensor(failing), moved)
-            for key, value in moved_scores.items():
-                centre_scores[key][failing] = value
+    centres, centre_scores, _ = mended(centres, centre_scores, body, obj, state, settings, prior,
+                                       to_move_out=lambda reasons: dropped_mask(reasons, count))
     centred = ~dropped_mask(drop_reasons(centre_scores, settings), count)
     mask = torch.as_tensor(centred)
     chosen = params[torch.as_tensor(medoids)].with_rows(mask, centres[mask])
@@ -438,35 +458,36 @@ class Candidates:
                           {k: np.concatenate([r.scores[k] for r in rounds]) for k in rounds[0].scores}, trajectory)
 
 
+# how far off the object `repair_candidates` moves a floating candidate back to it: the model's
+# floating draws mostly miss it by 2-5 cm (7 in 8 at seed 0 on four test objects; docs/results.md,
+# 2026-12-24 22:22), and a body 20 cm away stands elsewhere rather than touching the object badly
+REPAIR_REACH = 0.10
+
+
 def repair_candidates(candidates: Candidates, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor,
                       settings: SampleSettings, prior=None) -> tuple[Candidates, int]:
     """`candidates` with each one that the filter drops for penetration (either side) moved out of
-    the object (`moved_out`, as `centre_bodies` moves its means) and scored again; the moved body
-    takes its draw's place where it then passes the filter. Returns them and how many were
-    replaced. Why: the model puts whole interactions a few centimetres into some objects (beside
-    the sofa of the test split, 10-17 of 18-19 standing draws per seed penetrate it, and at one
-    seed none of them passes), and dropping them all leaves those poses uncovered (docs/results.md,
-    2026-12-21 14:33). A recorded denoising trajectory still ends at the draw, not at the moved body."""
-    reasons = drop_reasons(candidates.scores, settings)
-    penetrating = np.flatnonzero(reasons["penetration_depth"] | reasons["body_penetration"])
-    if not len(penetrating):
+    the object, and each one that it drops only for floating off the object, by at most
+    `REPAIR_REACH`, moved back to it (`mended`, as `centre_bodies` mends its means), and scored again; the moved body takes its
+    draw's place where it then passes the filter. Returns them and how many were replaced. Why: the
+    model puts whole interactions a few centimetres into some objects (beside the sofa of the test
+    split, 10-17 of 18-19 standing draws per seed penetrate it, and at one seed none of them passes),
+    or a little off them (64 of 140 standing draws more than 2 cm from the object, 2026-12-18), and
+    dropping them all leaves those poses uncovered (docs/results.md, 2026-12-18 14:18 and 2026-12-21 14:33). A recorded
+    denoising trajectory still ends at the draw, not at the moved body."""
+    params, scores, touched = mended(candidates.params, candidates.scores, body, obj, state, settings, prior,
+                                     reach=REPAIR_REACH)
+    replaced = touched & ~dropped_mask(drop_reasons(scores, settings), len(touched))
+    if not replaced.any():
         return candidates, 0
-    moved, moved_bodies, moved_scores = moved_out(candidates.params[torch.as_tensor(penetrating)], body, obj, state,
-                                                  prior)
-    passing = ~dropped_mask(drop_reasons(moved_scores, settings), len(penetrating))
-    replaced = penetrating[passing]
-    if not len(replaced):
-        return candidates, 0
-    mask = torch.zeros(candidates.params.batch_size, dtype=torch.bool)
-    mask[torch.as_tensor(replaced)] = True
-    passing = torch.as_tensor(passing)
+    mask = torch.as_tensor(replaced)
+    with torch.no_grad():
+        moved_joints = body(params[mask]).joints
     joints = candidates.joints.clone()
-    joints[mask] = moved_bodies.joints[passing]
-    scores = {k: v.copy() for k, v in candidates.scores.items()}
-    for key, value in moved_scores.items():
-        scores[key][replaced] = value[passing.numpy()]
-    params = candidates.params.with_rows(mask, moved[passing])
-    return Candidates(params, candidates.interaction_index, joints, scores, candidates.trajectory), len(replaced)
+    joints[mask] = moved_joints
+    scores = {k: np.where(replaced, v, candidates.scores[k]) for k, v in scores.items()}
+    return (Candidates(candidates.params.with_rows(mask, params[mask]), candidates.interaction_index, joints, scores,
+                       candidates.trajectory), int(replaced.sum()))
 
 
 def round_seed(seed: int, index: int) -> int:
@@ -508,7 +529,7 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
                                       round_seed(settings.seed, len(rounds)), prior)
         if settings.filter and settings.repair:
             if progress:
-                progress("moving the candidates that penetrate out of the object (--repair)")
+                progress("moving the candidates that penetrate out of the object, those that float back to it (--repair)")
             drawn_round, count = repair_candidates(drawn_round, body, obj, state, settings, prior)
             repaired += count
         rounds.append(drawn_round)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import run_cli
+from conftest import run_cli, sitting_params
 from tiny_data import write_tiny_dataset
 
 from chairs_gen.sampling import SampleSettings, covering_selection, load_samples, ranking_key
@@ -328,8 +328,8 @@ def test_repair_moves_penetrating_candidates_out_and_keeps_those_that_then_pass(
     for name, value in (("penetration_depth", limit), ("body_penetration_max", limit)):
         assert (repaired.scores[name] <= value).all()
 
-    # on the candidates themselves: only rows dropped for penetration move, each moved row passes
-    # and carries its own body's joints and scores; the labels stay
+    # on the candidates themselves: only rows dropped for penetration move (no contact threshold to
+    # fail here), each moved row passes and carries its own body's joints and scores; the labels stay
     settings = SampleSettings(max_contact=1.0, **thresholds)
     params = plain.params
     with torch.no_grad():
@@ -348,6 +348,43 @@ def test_repair_moves_penetrating_candidates_out_and_keeps_those_that_then_pass(
     torch.testing.assert_close(out.joints[torch.as_tensor(moved)], moved_joints)
     assert not drop_reasons({k: v[moved] for k, v in out.scores.items()}, settings)["penetration_depth"].any()
     assert (out.scores["penetration_depth"][moved] < scores["penetration_depth"][moved]).all()
+
+
+def test_repair_moves_candidates_that_only_float_back_onto_the_object(open_body, ottoman):
+    """On a flat 45 cm block: a body seated on it passes; the same body 6 cm above it fails the
+    filter for contact alone, and `repair_candidates` brings it straight down (the top's normal is
+    +z) until its nearest vertex is 5 mm from the top: the same pose, and it passes. The body 25 cm
+    above, beyond `REPAIR_REACH`, stays where it is."""
+    from chairs_gen.sampling import (REPAIR_REACH, Candidates, SampleSettings, drop_reasons, repair_candidates,
+                                     score_samples)
+
+    params = sitting_params(open_body, ottoman).map(lambda t: t.expand(3, *t.shape[1:]).clone())
+    params.transl[1:, 2] += torch.tensor([0.06, 0.25])
+    state = ottoman.default_state
+    with torch.no_grad():
+        bodies = open_body(params)
+    scores = score_samples(open_body, params, ottoman, state, body_output=bodies)
+    settings = SampleSettings(max_penetration=0.02, max_body_penetration=0.02, max_contact=0.02)
+    reasons = drop_reasons(scores, settings)
+    assert not any(r[0] for r in reasons.values())
+    assert reasons["no_contact"][1:].all() and not reasons["penetration_depth"][1:].any()
+    assert not reasons["body_penetration"][1:].any() and scores["contact_value"][2] > REPAIR_REACH
+
+    out, count = repair_candidates(Candidates(params, torch.zeros(3, dtype=torch.long), bodies.joints, scores),
+                                   open_body, ottoman, state, settings)
+    assert count == 1
+    for row in (0, 2):
+        assert torch.equal(out.params.transl[row], params.transl[row]) and torch.equal(out.joints[row], bodies.joints[row])
+        assert out.scores["contact_value"][row] == scores["contact_value"][row]
+    drop = params.transl[1] - out.params.transl[1]
+    torch.testing.assert_close(drop[:2], torch.zeros(2), atol=1e-4, rtol=0)
+    torch.testing.assert_close(drop[2], torch.tensor(float(scores["contact_value"][1]) - 0.005), atol=1e-4, rtol=0)
+    for name in ("global_orient", "body_pose", "betas"):
+        assert torch.equal(getattr(out.params, name), getattr(params, name))
+    assert abs(float(out.scores["contact_value"][1]) - 0.005) < 1.5e-3
+    assert not any(r[1] for r in drop_reasons(out.scores, settings).values())
+    with torch.no_grad():
+        torch.testing.assert_close(out.joints[1], open_body(out.params[torch.as_tensor([1])]).joints[0])
 
 
 def test_an_open_label_is_drawn_from_the_head_and_none_drops_it(trained, open_body):
