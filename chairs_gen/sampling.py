@@ -468,13 +468,14 @@ def repair_candidates(candidates: Candidates, body: BodyModel, obj: ArticulatedO
                       settings: SampleSettings, prior=None) -> tuple[Candidates, int]:
     """`candidates` with each one that the filter drops for penetration (either side) moved out of
     the object, and each one that it drops only for floating off the object, by at most
-    `REPAIR_REACH`, moved back to it (`mended`, as `centre_bodies` mends its means), and scored again; the moved body takes its
-    draw's place where it then passes the filter. Returns them and how many were replaced. Why: the
-    model puts whole interactions a few centimetres into some objects (beside the sofa of the test
-    split, 10-17 of 18-19 standing draws per seed penetrate it, and at one seed none of them passes),
-    or a little off them (64 of 140 standing draws more than 2 cm from the object, 2026-12-18), and
-    dropping them all leaves those poses uncovered (docs/results.md, 2026-12-18 14:18 and 2026-12-21 14:33). A recorded
-    denoising trajectory still ends at the draw, not at the moved body."""
+    `REPAIR_REACH`, moved back to it (`mended`, as `centre_bodies` mends its means), and scored
+    again; the moved body takes its draw's place where it then passes the filter. Returns them and
+    how many were replaced. Why: the model puts whole interactions a few centimetres into some
+    objects (beside the sofa of the test split, 10-17 of 18-19 standing draws per seed penetrate it,
+    and at one seed none of them passes), or a little off them (64 of 140 standing draws more than
+    2 cm from the object), and dropping them all leaves those poses uncovered (docs/results.md,
+    2026-12-18 14:18 and 2026-12-21 14:33). A recorded denoising trajectory still ends at the draw,
+    not at the moved body."""
     params, scores, touched = mended(candidates.params, candidates.scores, body, obj, state, settings, prior,
                                      reach=REPAIR_REACH)
     replaced = touched & ~dropped_mask(drop_reasons(scores, settings), len(touched))
