@@ -274,7 +274,7 @@ def cmd_sample(args) -> int:
     dropped = ", ".join(f"{k} {v}" for k, v in report["dropped"].items()) or "none"
     rounds = f" in {report['rounds']} rounds" if report["rounds"] > 1 else ""
     centred = f" ({report['centred']} of them cluster centres)" if "centred" in report else ""
-    repaired = f", moved {report['repaired']} out of the object" if "repaired" in report else ""
+    repaired = f", moved {report['repaired']} out of or back to the object" if "repaired" in report else ""
     print(f"drew {report['drawn']}{rounds}{repaired}, dropped {report['drawn'] - report['passed']} ({dropped}), "
           f"kept {report['kept']}{centred}")
     if args.interaction is None and set(report["interactions"]) != {"none"}:
