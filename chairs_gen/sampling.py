@@ -374,24 +374,28 @@ def penetrating(reasons: dict[str, np.ndarray]) -> np.ndarray:
 
 def mended(params: BodyParams, scores: dict[str, np.ndarray], body: BodyModel, obj: ArticulatedObject,
            state: torch.Tensor, settings: SampleSettings, prior=None, to_move_out=penetrating,
-           reach: float = math.inf):
+           reach: float = math.inf, joints: torch.Tensor | None = None):
     """The bodies that the filter drops, moved where they may pass and scored again: first those that
     `to_move_out` picks from their `drop_reasons` moved out of the object (`moved_out`), then those
     that only float off it, by at most `reach` metres (among them any that moving out lifted off),
-    moved back to it (`moved_to_contact`). Returns the K bodies, their scores and (K,) True where one
-    was moved, passing or not (the caller decides what to keep)."""
+    moved back to it (`moved_to_contact`). Returns the K bodies, their scores, their (K, J, 3)
+    `joints` with the moved rows' replaced by their posed bodies' (None without `joints`) and (K,)
+    True where one was moved, passing or not (the caller decides what to keep)."""
     scores = {k: v.copy() for k, v in scores.items()}
+    joints = None if joints is None else joints.clone()
     touched = np.zeros(params.batch_size, dtype=bool)
     near_and_detached = lambda reasons: only_detached(reasons) & (scores["contact_value"] <= reach)
     for failing_of, move in ((to_move_out, moved_out), (near_and_detached, moved_to_contact)):
         failing = failing_of(drop_reasons(scores, settings))
         if failing.any():
-            moved, _, moved_scores = move(params[torch.as_tensor(failing)], body, obj, state, prior)
+            moved, moved_bodies, moved_scores = move(params[torch.as_tensor(failing)], body, obj, state, prior)
             params = params.with_rows(torch.as_tensor(failing), moved)
             for key, value in moved_scores.items():
                 scores[key][failing] = value
+            if joints is not None:
+                joints[torch.as_tensor(failing)] = moved_bodies.joints
             touched |= failing
-    return params, scores, touched
+    return params, scores, joints, touched
 
 
 def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: torch.Tensor, medoids: list[int],
@@ -409,8 +413,8 @@ def centre_bodies(params: BodyParams, scores: dict[str, np.ndarray], joints: tor
     centres = cluster_centres(params, joints, medoids, body,
                               weights=candidate_weights(scores, settings.prior_weight))
     centre_scores = score_samples(body, centres, obj, state, prior)
-    centres, centre_scores, _ = mended(centres, centre_scores, body, obj, state, settings, prior,
-                                       to_move_out=lambda reasons: dropped_mask(reasons, count))
+    centres, centre_scores, _, _ = mended(centres, centre_scores, body, obj, state, settings, prior,
+                                          to_move_out=lambda reasons: dropped_mask(reasons, count))
     centred = ~dropped_mask(drop_reasons(centre_scores, settings), count)
     mask = torch.as_tensor(centred)
     chosen = params[torch.as_tensor(medoids)].with_rows(mask, centres[mask])
@@ -476,16 +480,14 @@ def repair_candidates(candidates: Candidates, body: BodyModel, obj: ArticulatedO
     2 cm from the object), and dropping them all leaves those poses uncovered (docs/results.md,
     2026-12-18 14:18 and 2026-12-21 14:33). A recorded denoising trajectory still ends at the draw,
     not at the moved body."""
-    params, scores, touched = mended(candidates.params, candidates.scores, body, obj, state, settings, prior,
-                                     reach=REPAIR_REACH)
+    params, scores, joints, touched = mended(candidates.params, candidates.scores, body, obj, state, settings, prior,
+                                             reach=REPAIR_REACH, joints=candidates.joints)
     replaced = touched & ~dropped_mask(drop_reasons(scores, settings), len(touched))
     if not replaced.any():
         return candidates, 0
     mask = torch.as_tensor(replaced)
-    with torch.no_grad():
-        moved_joints = body(params[mask]).joints
-    joints = candidates.joints.clone()
-    joints[mask] = moved_joints
+    # a moved body that still fails gives its place back to the draw
+    joints = torch.where(mask[:, None, None], joints, candidates.joints)
     scores = {k: np.where(replaced, v, candidates.scores[k]) for k, v in scores.items()}
     return (Candidates(candidates.params.with_rows(mask, params[mask]), candidates.interaction_index, joints, scores,
                        candidates.trajectory), int(replaced.sum()))
