@@ -340,6 +340,71 @@ def test_the_translation_weight_scales_the_placement_error_alone(tiny):
         DiffusionTask(load_recipe(SMOKE, {"model.translation_weight": 0.0}), tiny)
 
 
+def test_the_joint_loss_measures_the_predicted_bodys_joints(tiny, open_body):
+    from chairs_gen.body.params import BodyParams
+    from chairs_gen.body.skeleton import BODY_JOINTS, SMPLX_JOINT_NAMES
+    from chairs_gen.models.joint_loss import JOINT_SCALE
+    from chairs_gen.train.config import load_recipe
+    from chairs_gen.train.tasks import DiffusionTask
+
+    task = DiffusionTask(load_recipe(SMOKE, {"model.joint_loss_weight": 2.0}), tiny)
+    model, tok = task.model, task.model.tokenizer
+    assert model.joint_loss is not None  # the task posed it with the data's body (the open one)
+    # the loss's joints of a body's tokens are the body model's own 22 joints
+    params = BodyParams.identity(3)
+    params.transl = torch.tensor([[0.1, 0.2, 0.9], [0.0, -0.3, 0.5], [0.4, 0.0, 0.0]])
+    turn = torch.linalg.matrix_exp(torch.tensor([[0.0, -0.8, 0.0], [0.8, 0.0, 0.0], [0.0, 0.0, 0.0]]))
+    params.global_orient = turn.expand(3, 3, 3).clone()
+    params.body_pose[:, 2] = turn  # spine1 bent too (body_pose starts at joint 1)
+    posed = open_body(params).joints[:, :BODY_JOINTS]
+    assert torch.allclose(model.joint_loss.joints(tok.encode(params)), posed, atol=1e-5)
+
+    batch = task.collate([task.train_set[i] for i in range(4)])
+    draws = model.draws(4, torch.Generator().manual_seed(0))
+    abar = model.schedule.alphas_cumprod[draws["t"]]
+
+    def network_off_by(offset):
+        class OffBy(torch.nn.Module):
+            def forward(self, x_t, t, condition, **kwargs):
+                return draws["noise"] + offset
+        return OffBy()
+
+    # a noise error of c on the translation's entries moves every joint by the same vector: the
+    # predicted x0's transl is off by sqrt((1 - abar) / abar) c std per axis, so the loss is
+    # mean(abar x that squared / JOINT_SCALE^2) = mean(1 - abar) c^2 |std|^2 / JOINT_SCALE^2
+    c = 0.5
+    model.denoiser = network_off_by(c * tok.translation.float())
+    loss, metrics = model(batch, draws)
+    transl_std = tok.std[tok.translation]
+    expected = float((1 - abar).mean()) * c**2 * float((transl_std**2).sum()) / JOINT_SCALE**2
+    assert float(metrics["joint_loss"]) == pytest.approx(expected, rel=1e-4)
+    model.config.joint_loss_weight = 0.0  # the rest of the loss, as a model without the joint loss has it
+    rest, rest_metrics = model(batch, draws)
+    assert "joint_loss" not in rest_metrics
+    assert float((loss - rest).detach()) == pytest.approx(2.0 * expected, rel=1e-4)
+    model.config.joint_loss_weight = 2.0
+    # an error on the right wrist's rotation moves none of the 22 joints: the token loss sees it, this not
+    wrist = torch.zeros_like(tok.std)
+    wrist[SMPLX_JOINT_NAMES.index("right_wrist"), :6] = 0.5
+    model.denoiser = network_off_by(wrist)
+    _, metrics = model(batch, draws)
+    assert float(metrics["diffusion_loss"]) > 1e-3 and float(metrics["joint_loss"]) < 1e-8
+    # the same on the left knee moves the left ankle and foot
+    knee = torch.zeros_like(tok.std)
+    knee[SMPLX_JOINT_NAMES.index("left_knee"), :6] = 0.5
+    model.denoiser = network_off_by(knee)
+    _, metrics = model(batch, draws)
+    assert float(metrics["joint_loss"]) > 1e-4
+
+    plain = DiffusionTask(load_recipe(SMOKE), tiny).model
+    assert plain.joint_loss is None and "joint_loss" not in plain(batch, draws)[1]
+    plain.config.joint_loss_weight = 1.0
+    with pytest.raises(ChairsGenError, match="attach the body model"):
+        plain(batch, draws)
+    with pytest.raises(ChairsGenError, match="joint_loss_weight must be >= 0"):
+        DiffusionTask(load_recipe(SMOKE, {"model.joint_loss_weight": -1.0}), tiny)
+
+
 def test_prior_trains_loads_and_evaluates(tiny, tmp_path):
     from chairs_gen.eval.prior import evaluate_prior
     from chairs_gen.models.prior import InteractionPrior

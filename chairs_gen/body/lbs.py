@@ -48,3 +48,16 @@ def pose_body(
     per_vertex = (lbs_weights @ transforms.reshape(batch, -1, 16)).reshape(batch, -1, 4, 4)
     vertices = (per_vertex[..., :3, :3] @ v_shaped[..., None]).squeeze(-1) + per_vertex[..., :3, 3]
     return vertices, joints
+
+
+def pose_joints(
+    betas: torch.Tensor,  # (B, K)
+    rotations: torch.Tensor,  # (B, J, 3, 3) local joint rotations, root first
+    joint_template: torch.Tensor,  # (J, 3)
+    joint_shapedirs: torch.Tensor,  # (J, 3, K)
+    parents: torch.Tensor,  # (J,)
+) -> torch.Tensor:
+    """Posed joints (B, J, 3) alone, before the global translation: `pose_body`'s joints without
+    skinning a vertex (the first J joints of a skeleton whose parents come before their children)."""
+    joints_rest = joint_template + blend_shapes(betas, joint_shapedirs)
+    return batch_rigid_transform(rotations, joints_rest, parents, dtype=rotations.dtype)[0]

@@ -49,7 +49,7 @@ __all__ = [
     "NoiseSchedule", "linear_schedule", "cosine_schedule",
     "EpsModel", "Guidance", "ClassifierFreeGuidance", "PhysicsGuidance", "LowNoiseGuidance",
     "SampleResult", "Sampler", "DDPMSampler", "DDIMSampler",
-    "diffusion_loss", "PREDICTIONS", "EpsilonFromV", "DiffusionError", "check_temperature", "check_temperatures",
+    "diffusion_loss", "denoising_step", "prediction_loss", "DenoisingStep", "PREDICTIONS", "EpsilonFromV", "DiffusionError", "check_temperature", "check_temperatures",
 ]
 
 PREDICTIONS = ("epsilon", "v")  # what a network predicts: the noise, or v (see the module docstring)
@@ -734,24 +734,27 @@ class DDIMSampler(Sampler):
 # Training loss
 
 
-def diffusion_loss(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0: Tensor, condition: Any,
-                   generator: torch.Generator | None = None, mask: Tensor | None = None,
-                   condition_dropout: float = 0.0, *, t: Tensor | None = None, noise: Tensor | None = None,
-                   drop: Tensor | None = None, prediction: str = "epsilon") -> Tensor:
-    """The MSE of the network's prediction at uniformly drawn steps: of the noise (`prediction=
-    "epsilon"`, DDPM's simple loss, SceneDiffuser's 'l2') or of v (`"v"`, module docstring).
+@dataclass
+class DenoisingStep:
+    """One training step's noising and the network's output: x_t = q_sample(x0, t, noise)."""
 
-    mask: weights (bool or float) over the leading dims of x0 (e.g. (B, T) tokens of (B, T, D)
-    data, or all of x0's dims); the loss is the weighted mean of the squared errors.
-    condition_dropout: the probability of dropping each sample's condition, for classifier-free
-    guidance; when > 0 the model is called with `drop_condition` a (B,) bool tensor.
-    t, noise, drop: the steps, noise and dropped conditions to use instead of drawing them (data
-    parallel training draws them for the global batch so that any split gives the same loss).
-    """
+    x_t: Tensor
+    t: Tensor
+    noise: Tensor
+    output: Tensor
+
+    def predicted_x0(self, schedule: NoiseSchedule, prediction: str = "epsilon") -> Tensor:
+        """The x0 the network's output stands for (differentiable)."""
+        eps = self.output if prediction == "epsilon" else schedule.eps_from_v(self.x_t, self.t, self.output)
+        return schedule.predict_x0(self.x_t, self.t, eps)
+
+
+def denoising_step(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0: Tensor, condition: Any,
+                   generator: torch.Generator | None = None, condition_dropout: float = 0.0, *,
+                   t: Tensor | None = None, noise: Tensor | None = None, drop: Tensor | None = None) -> DenoisingStep:
+    """Noise x0 at uniformly drawn steps and run the network on it (`diffusion_loss`'s arguments)."""
     if not 0.0 <= condition_dropout <= 1.0:
         raise DiffusionError(f"condition_dropout must lie in [0, 1], got {condition_dropout}")
-    if prediction not in PREDICTIONS:
-        raise DiffusionError(f"unknown prediction {prediction!r}; choose one of {', '.join(PREDICTIONS)}")
     batch = x0.shape[0]
     device = x0.device
     if t is None and generator is None:
@@ -769,13 +772,41 @@ def diffusion_loss(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0
         output = eps_model(x_t, t, condition)
     if output.shape != x0.shape:
         raise ValueError(f"the network returned shape {tuple(output.shape)} for x of shape {tuple(x0.shape)}")
-    target = noise if prediction == "epsilon" else schedule.v_target(x0, t, noise)
-    squared_error = (output.float() - target.float()) ** 2
+    return DenoisingStep(x_t, t, noise, output)
+
+
+def prediction_loss(step: DenoisingStep, schedule: NoiseSchedule, x0: Tensor, mask: Tensor | None = None,
+                    prediction: str = "epsilon") -> Tensor:
+    """The (masked) MSE of a step's output against its target: the noise, or v."""
+    if prediction not in PREDICTIONS:
+        raise DiffusionError(f"unknown prediction {prediction!r}; choose one of {', '.join(PREDICTIONS)}")
+    target = step.noise if prediction == "epsilon" else schedule.v_target(x0, step.t, step.noise)
+    squared_error = (step.output.float() - target.float()) ** 2
     if mask is None:
         return squared_error.mean()
     if tuple(mask.shape) != tuple(x0.shape[:mask.ndim]):
         raise ValueError(f"mask shape {tuple(mask.shape)} must match the leading dims of x0 {tuple(x0.shape)}")
-    weights = mask.to(device=device, dtype=squared_error.dtype)
+    weights = mask.to(device=x0.device, dtype=squared_error.dtype)
     weights = weights.reshape(*mask.shape, *([1] * (x0.ndim - mask.ndim))).expand_as(squared_error)
     # An all-zero mask gives 0 (not NaN), keeping the graph for a batch without valid entries.
     return (squared_error * weights).sum() / weights.sum().clamp(min=1e-12)
+
+
+def diffusion_loss(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0: Tensor, condition: Any,
+                   generator: torch.Generator | None = None, mask: Tensor | None = None,
+                   condition_dropout: float = 0.0, *, t: Tensor | None = None, noise: Tensor | None = None,
+                   drop: Tensor | None = None, prediction: str = "epsilon") -> Tensor:
+    """The MSE of the network's prediction at uniformly drawn steps: of the noise (`prediction=
+    "epsilon"`, DDPM's simple loss, SceneDiffuser's 'l2') or of v (`"v"`, module docstring).
+
+    mask: weights (bool or float) over the leading dims of x0 (e.g. (B, T) tokens of (B, T, D)
+    data, or all of x0's dims); the loss is the weighted mean of the squared errors.
+    condition_dropout: the probability of dropping each sample's condition, for classifier-free
+    guidance; when > 0 the model is called with `drop_condition` a (B,) bool tensor.
+    t, noise, drop: the steps, noise and dropped conditions to use instead of drawing them (data
+    parallel training draws them for the global batch so that any split gives the same loss).
+    """
+    if prediction not in PREDICTIONS:
+        raise DiffusionError(f"unknown prediction {prediction!r}; choose one of {', '.join(PREDICTIONS)}")
+    step = denoising_step(eps_model, schedule, x0, condition, generator, condition_dropout, t=t, noise=noise, drop=drop)
+    return prediction_loss(step, schedule, x0, mask, prediction)

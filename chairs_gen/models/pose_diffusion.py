@@ -24,8 +24,9 @@ from chairs_gen.errors import ChairsGenError
 from chairs_gen.models.denoiser import (NO_INTERACTION, Condition, DenoiserConfig, PoseDenoiser, SceneDiffuserConfig,
                                         SceneDiffuserDenoiser)
 from chairs_gen.models.diffusion import (PREDICTIONS, EpsilonFromV, NoiseSchedule, check_temperature, cosine_schedule,
-                                       diffusion_loss, linear_schedule)
+                                       denoising_step, linear_schedule, prediction_loss)
 from chairs_gen.models.interaction_head import InteractionHead
+from chairs_gen.models.joint_loss import JointPositionLoss
 from chairs_gen.models.pointnet2 import PointNet2Config, PointNet2Encoder
 
 NETWORKS = ("pose_denoiser", "scenediffuser")
@@ -72,6 +73,10 @@ class PoseDiffusionConfig:
     # the loss weight of the body translation's 3 entries against each other entry's 1: with 145
     # entries, placement (where the body stands beside a sofa or an armchair) is 2 % of the loss
     translation_weight: float = 1.0
+    # the weight of the joint-position loss (`joint_loss.py`: the 22 body joints of the predicted
+    # x0 against the data's, weighted by alphas_cumprod) beside the token loss; 0: none. Training
+    # with it needs the body model (`attach_joint_loss`); sampling does not
+    joint_loss_weight: float = 0.0
     sampling: dict = field(default_factory=dict)  # SamplingDefaults fields
 
     def __post_init__(self):
@@ -83,6 +88,8 @@ class PoseDiffusionConfig:
             raise ChairsGenError(f"unknown prediction {self.prediction!r}; choose one of {', '.join(PREDICTIONS)}")
         if not self.translation_weight > 0:
             raise ChairsGenError(f"translation_weight must be > 0, got {self.translation_weight}")
+        if not self.joint_loss_weight >= 0:
+            raise ChairsGenError(f"joint_loss_weight must be >= 0, got {self.joint_loss_weight}")
 
 
 def make_schedule(config: PoseDiffusionConfig) -> NoiseSchedule:
@@ -118,6 +125,12 @@ class PoseDiffusion(nn.Module):
         self.interaction_head = (InteractionHead(self.encoder.config.token_dim, MAX_JOINTS, len(interactions),
                                                  config.interaction_head)
                                  if config.interaction_head > 0 and len(interactions) > 2 else None)
+        self.joint_loss: JointPositionLoss | None = None  # `attach_joint_loss`, for training
+
+    def attach_joint_loss(self, body) -> None:
+        """Pose the predicted bodies with `body`'s skeleton in training (`joint_loss_weight` > 0)."""
+        device = self.loss_weights.device
+        self.joint_loss = JointPositionLoss(body, self.tokenizer).to(device)
 
     # ------------------------------------------------------------------ description
     def describe(self) -> dict:
@@ -159,14 +172,25 @@ class PoseDiffusion(nn.Module):
     def forward(self, batch: dict, draws: dict[str, Tensor]) -> tuple[Tensor, dict]:
         condition = self.condition(batch, draws["interaction_drop"])
         schedule = self.schedule.to(batch["tokens"].device)
-        mask = self.loss_weights.expand_as(batch["tokens"])
-        loss = diffusion_loss(self.denoiser, schedule, batch["tokens"], condition, mask=mask,
-                              t=draws["t"], noise=draws["noise"], drop=draws["drop"],
-                              prediction=self.config.prediction)
-        if self.interaction_head is None:
-            return loss, {}
-        head_loss, metrics = self.interaction_head.loss(condition)
-        return loss + head_loss, {"diffusion_loss": loss.detach(), **metrics}
+        x0 = batch["tokens"]
+        step = denoising_step(self.denoiser, schedule, x0, condition, t=draws["t"], noise=draws["noise"],
+                              drop=draws["drop"])
+        loss = prediction_loss(step, schedule, x0, self.loss_weights.expand_as(x0), self.config.prediction)
+        total, metrics = loss, {}
+        if self.config.joint_loss_weight > 0:
+            if self.joint_loss is None:
+                raise ChairsGenError("joint_loss_weight > 0: attach the body model first (`attach_joint_loss`)")
+            joint_loss = self.joint_loss(step.predicted_x0(schedule, self.config.prediction), x0,
+                                         schedule.alphas_cumprod[step.t])
+            total = total + self.config.joint_loss_weight * joint_loss
+            metrics["joint_loss"] = joint_loss.detach()
+        if self.interaction_head is not None:
+            head_loss, head_metrics = self.interaction_head.loss(condition)
+            total = total + head_loss
+            metrics.update(head_metrics)
+        if metrics:
+            metrics = {"diffusion_loss": loss.detach(), **metrics}
+        return total, metrics
 
     @torch.no_grad()
     def draw_interactions(self, batch: dict, generator: torch.Generator | None = None) -> Tensor:

@@ -38,6 +38,10 @@ class DiffusionTask:
         interactions = sorted({p for e in self.manifest["objects"] if e["split"] == data.train_split
                                for p in e["programs"]} or {"unlabeled"})
         self.model = build_pose_diffusion(recipe.model, self.train_set.body_params(), interactions)
+        if self.model.config.joint_loss_weight > 0:  # the joints are posed by the data's own body
+            from chairs_gen.body.load import load_body_model, spec_of_model_name
+
+            self.model.attach_joint_loss(load_body_model(spec_of_model_name(self.manifest["body"])))
         self.train_set.tokenizer = self.model.tokenizer
         val_counts = self.manifest["counts"].get(data.val_split, 0) if data.val_split else 0
         self.val_set = (PreparedDataset(directory, data.val_split, num_points=data.num_points,
