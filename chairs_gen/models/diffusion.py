@@ -14,6 +14,8 @@ The pieces are independent of the network, in the manner of `diffusers` schedule
   optional `guidance` hook of `sample`.
 - `diffusion_loss` is the MSE used in training, against the noise (epsilon prediction, DDPM's)
   or against v = sqrt(abar_t) eps - sqrt(1 - abar_t) x0 (`prediction="v"`, Salimans & Ho 2022).
+  It is `denoising_step` (noise x0, run the network: a `DenoisingStep`, which also gives the x0 the
+  output stands for) and `prediction_loss`, so that a model can add terms on the same step.
   A v-network enters the samplers through `EpsilonFromV`, which makes it an eps_model.
   Why v: with eps prediction the loss weighs the implied x0 error by the SNR, so where the
   schedule reaches noise (the default recipe's) the steps that decide the body's placement are
@@ -49,7 +51,8 @@ __all__ = [
     "NoiseSchedule", "linear_schedule", "cosine_schedule",
     "EpsModel", "Guidance", "ClassifierFreeGuidance", "PhysicsGuidance", "LowNoiseGuidance",
     "SampleResult", "Sampler", "DDPMSampler", "DDIMSampler",
-    "diffusion_loss", "denoising_step", "prediction_loss", "DenoisingStep", "PREDICTIONS", "EpsilonFromV", "DiffusionError", "check_temperature", "check_temperatures",
+    "diffusion_loss", "denoising_step", "prediction_loss", "DenoisingStep",
+    "PREDICTIONS", "EpsilonFromV", "DiffusionError", "check_temperature", "check_temperatures",
 ]
 
 PREDICTIONS = ("epsilon", "v")  # what a network predicts: the noise, or v (see the module docstring)

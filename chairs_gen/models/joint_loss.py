@@ -21,7 +21,7 @@ from chairs_gen.body.lbs import pose_joints
 from chairs_gen.body.skeleton import BODY_JOINTS
 from chairs_gen.body.tokens import BodyTokenizer
 
-JOINT_SCALE = 0.1  # m: a 10 cm mean joint error costs 1, as a noise error of one std does
+JOINT_SCALE = 0.1  # m: a 10 cm error at every joint costs 1, as a noise error of one std per entry does
 
 
 class JointPositionLoss(nn.Module):
