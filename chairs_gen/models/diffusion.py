@@ -737,6 +737,11 @@ class DDIMSampler(Sampler):
 # Training loss
 
 
+def _check_prediction(prediction: str) -> None:
+    if prediction not in PREDICTIONS:
+        raise DiffusionError(f"unknown prediction {prediction!r}; choose one of {', '.join(PREDICTIONS)}")
+
+
 @dataclass
 class DenoisingStep:
     """One training step's noising and the network's output: x_t = q_sample(x0, t, noise)."""
@@ -748,6 +753,7 @@ class DenoisingStep:
 
     def predicted_x0(self, schedule: NoiseSchedule, prediction: str = "epsilon") -> Tensor:
         """The x0 the network's output stands for (differentiable)."""
+        _check_prediction(prediction)
         eps = self.output if prediction == "epsilon" else schedule.eps_from_v(self.x_t, self.t, self.output)
         return schedule.predict_x0(self.x_t, self.t, eps)
 
@@ -781,8 +787,7 @@ def denoising_step(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0
 def prediction_loss(step: DenoisingStep, schedule: NoiseSchedule, x0: Tensor, mask: Tensor | None = None,
                     prediction: str = "epsilon") -> Tensor:
     """The (masked) MSE of a step's output against its target: the noise, or v."""
-    if prediction not in PREDICTIONS:
-        raise DiffusionError(f"unknown prediction {prediction!r}; choose one of {', '.join(PREDICTIONS)}")
+    _check_prediction(prediction)
     target = step.noise if prediction == "epsilon" else schedule.v_target(x0, step.t, step.noise)
     squared_error = (step.output.float() - target.float()) ** 2
     if mask is None:
@@ -809,7 +814,5 @@ def diffusion_loss(eps_model: Callable[..., Tensor], schedule: NoiseSchedule, x0
     t, noise, drop: the steps, noise and dropped conditions to use instead of drawing them (data
     parallel training draws them for the global batch so that any split gives the same loss).
     """
-    if prediction not in PREDICTIONS:
-        raise DiffusionError(f"unknown prediction {prediction!r}; choose one of {', '.join(PREDICTIONS)}")
     step = denoising_step(eps_model, schedule, x0, condition, generator, condition_dropout, t=t, noise=noise, drop=drop)
     return prediction_loss(step, schedule, x0, mask, prediction)
