@@ -14,6 +14,15 @@ import torch
 from smplx.lbs import batch_rigid_transform, blend_shapes
 
 
+def rest_joints(
+    betas: torch.Tensor,  # (B, K)
+    joint_template: torch.Tensor,  # (J, 3)
+    joint_shapedirs: torch.Tensor,  # (J, 3, K)
+) -> torch.Tensor:
+    """The unposed joints (B, J, 3) of each shape: J(beta) = J_template + J_shapedirs . beta."""
+    return joint_template + blend_shapes(betas, joint_shapedirs)
+
+
 def pose_body(
     betas: torch.Tensor,  # (B, K)
     rotations: torch.Tensor,  # (B, J, 3, 3) local joint rotations, root first
@@ -28,7 +37,7 @@ def pose_body(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Posed vertices (B, V or M, 3) and joints (B, J, 3), before the global translation."""
     batch = betas.shape[0]
-    joints_rest = joint_template + blend_shapes(betas, joint_shapedirs)
+    joints_rest = rest_joints(betas, joint_template, joint_shapedirs)
     per_body = None
     if vertex_ids is not None and vertex_ids.dim() == 2:  # shape the union once, then each body's own
         vertex_ids, per_body = vertex_ids.unique(return_inverse=True)
@@ -59,5 +68,5 @@ def pose_joints(
 ) -> torch.Tensor:
     """Posed joints (B, J, 3) alone, before the global translation: `pose_body`'s joints without
     skinning a vertex (the first J joints of a skeleton whose parents come before their children)."""
-    joints_rest = joint_template + blend_shapes(betas, joint_shapedirs)
+    joints_rest = rest_joints(betas, joint_template, joint_shapedirs)
     return batch_rigid_transform(rotations, joints_rest, parents, dtype=rotations.dtype)[0]

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from chairs_gen.body.groups import vertex_groups
-from chairs_gen.body.lbs import pose_body
+from chairs_gen.body.lbs import pose_body, rest_joints
 from chairs_gen.body.params import NUM_BETAS, BodyParams
 from chairs_gen.body.skeleton import JAW, NUM_JOINTS, SMPLX_JOINT_NAMES, SMPLX_PARENTS
 
@@ -69,7 +69,7 @@ class BodyModel(torch.nn.Module):
 
     def rest_joints(self, betas: torch.Tensor | None = None) -> torch.Tensor:
         betas = torch.zeros(1, NUM_BETAS, device=self.v_template.device) if betas is None else betas
-        return self.joint_template + torch.einsum("jck,bk->bjc", self.joint_shapedirs, betas)
+        return rest_joints(betas, self.joint_template, self.joint_shapedirs)
 
     def stature(self, betas: torch.Tensor | None = None) -> torch.Tensor:
         """Standing height (m) of the rest mesh along SMPL-X's up axis (+Y) for each shape."""
