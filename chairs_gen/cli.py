@@ -33,7 +33,8 @@ class _ListOption(argparse.Action):
 def _load(args):
     from chairs_gen.objects import load_object
 
-    return load_object(args.path, up_axis=args.up_axis, front_axis=args.front_axis, scale=args.scale)
+    return load_object(args.path, up_axis=args.up_axis, front_axis=args.front_axis, scale=args.scale,
+                       mesh_part_labels=args.mesh_part_labels)
 
 
 def _state(obj, args):
@@ -67,6 +68,8 @@ def cmd_objects_info(args) -> int:
     for p in info["parts"]:
         print(f"  {p['name']:<22} {p['category']:<16} {p['vertices']:>6} vertices {p['faces']:>6} faces"
               f"{'' if p['watertight'] else '  (not watertight)'}")
+        if "labels" in p:  # a plain mesh's faces, labelled from their geometry
+            print("    faces by category (area): " + ", ".join(f"{k} {v:.0%}" for k, v in p["labels"].items()))
     print("joints:")
     for j in info["joints"]:
         if j["type"] == "fixed":
@@ -216,7 +219,8 @@ def _load_sample_object(args):
         path = str(Path(head) / "objects" / tail)
         if not Path(path).is_dir():
             raise ChairsGenError(f"{head}: no object {tail!r} in this prepared dataset")
-    obj = load_object(path, up_axis=args.up_axis, front_axis=args.front_axis, scale=args.scale)
+    obj = load_object(path, up_axis=args.up_axis, front_axis=args.front_axis, scale=args.scale,
+                      mesh_part_labels=args.mesh_part_labels)
     return obj, obj.state(parse_state_args(args.state))
 
 
@@ -536,6 +540,9 @@ def _object_arguments(parser: argparse.ArgumentParser) -> None:
                         help="mesh axis a seated person faces (plain meshes; default x)")
     parser.add_argument("--scale", type=_positive_float, default=1.0,
                         help="multiply coordinates by this (e.g. 0.001 for mm)")
+    parser.add_argument("--part-labels", dest="mesh_part_labels", action=argparse.BooleanOptionalAction,
+                        default=True, help="plain meshes: label each face seat, back, arm or base by where it lies against the seat, as the "
+                        "model's object encoder reads them (default); --no-part-labels: every face 'other'")
 
 
 def _body_argument(parser: argparse.ArgumentParser) -> None:
@@ -728,6 +735,9 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--up-axis", default="z", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: up axis")
     sample.add_argument("--front-axis", default="x", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: front axis")
     sample.add_argument("--scale", type=_positive_float, default=1.0, help="meshes: multiply coordinates by this")
+    sample.add_argument("--part-labels", dest="mesh_part_labels", action=argparse.BooleanOptionalAction,
+                        default=True, help="plain meshes: label each face seat, back, arm or base by where it lies against the seat, as the "
+                        "model's object encoder reads them (default); --no-part-labels: every face 'other'")
     sample.add_argument("--interaction", help="ask for one interaction (a pose program the model knows); 'none': "
                         "the label dropped (the pose marginal); default: open, each sample's interaction drawn "
                         "from the model's p(interaction | object) where it has one")

@@ -24,7 +24,7 @@ import trimesh
 
 from chairs_gen.errors import ChairsGenWarning, StateError
 from chairs_gen.geometry import heading_angle, invert_rigid, remove_heading, rotation_z, transform_points
-from chairs_gen.objects.categories import CATEGORY_INDEX
+from chairs_gen.objects.categories import CATEGORIES, CATEGORY_INDEX
 from chairs_gen.objects.sdf_grid import (
     DEFAULT_MARGIN, DEFAULT_VOXEL_SIZE, SdfGrid, cached_sdf_grid, lookup_part_sdf,
 )
@@ -63,15 +63,31 @@ class Joint:
 
 @dataclass
 class Part:
-    """A link with geometry: one mesh in the link frame and its CHAIRS category."""
+    """A link with geometry: one mesh in the link frame and its CHAIRS category. `face_labels`
+    (F,): a CHAIRS category index per face, for a part whose faces are of several categories (a
+    plain mesh's, `part_labels.chair_part_labels`); None: every face is of `category`."""
 
     name: str
     category: str
     mesh: trimesh.Trimesh
+    face_labels: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.face_labels is not None and len(self.face_labels) != len(self.mesh.faces):
+            raise ValueError(f"part {self.name}: {len(self.face_labels)} face labels for {len(self.mesh.faces)} faces")
 
     @property
     def watertight(self) -> bool:
         return bool(self.mesh.is_watertight)
+
+
+def _label_shares(part: Part) -> dict:
+    """{"labels": {category: share of the part's area}} for a part with face labels, else {}."""
+    if part.face_labels is None:
+        return {}
+    areas = part.mesh.area_faces
+    shares = np.bincount(part.face_labels, weights=areas, minlength=len(CATEGORIES)) / areas.sum()
+    return {"labels": {name: round(float(share), 4) for name, share in zip(CATEGORIES, shares) if share > 0}}
 
 
 @dataclass
@@ -299,13 +315,15 @@ class ArticulatedObject:
             bary = np.stack([1 - r1, r1 * (1 - r2), r1 * r2], -1)
             points = np.empty((n, 3))
             normals = np.empty((n, 3))
-            for i, mesh in enumerate(meshes):
+            labels = np.empty(n, dtype=np.int64)
+            for i, (part, mesh) in enumerate(zip(self.parts, meshes)):
                 sel = part_index == i
                 local_faces = faces[sel] - face_offset[i]
                 triangles = mesh.triangles[local_faces]
                 points[sel] = np.einsum("nk,nkc->nc", bary[sel], triangles)
                 normals[sel] = mesh.face_normals[local_faces]
-            labels = np.array([CATEGORY_INDEX[self.parts[i].category] for i in part_index])
+                labels[sel] = (CATEGORY_INDEX[part.category] if part.face_labels is None
+                               else part.face_labels[local_faces])
             self._surface_cache[key] = (
                 torch.tensor(points, dtype=self.dtype, device=self.device),
                 torch.tensor(normals, dtype=self.dtype, device=self.device),
@@ -455,7 +473,7 @@ class ArticulatedObject:
             "source": self.source,
             "parts": [
                 {"name": p.name, "category": p.category, "vertices": len(p.mesh.vertices),
-                 "faces": len(p.mesh.faces), "watertight": p.watertight}
+                 "faces": len(p.mesh.faces), "watertight": p.watertight, **_label_shares(p)}
                 for p in self.parts
             ],
             "joints": joints,

@@ -16,10 +16,11 @@ OBJECT_METADATA = "object.json"
 
 
 def load_object(path: str | os.PathLike, *, up_axis: str = "z", front_axis: str = "x",
-                scale: float = 1.0) -> ArticulatedObject:
+                scale: float = 1.0, mesh_part_labels: bool = True) -> ArticulatedObject:
     """Load a URDF, an object folder (`object.urdf` + `object.json`) or a plain mesh.
 
-    `up_axis` and `front_axis` apply to plain meshes; `scale` to everything.
+    `up_axis`, `front_axis` and `mesh_part_labels` (`load_mesh_object`'s `part_labels`) apply to
+    plain meshes; `scale` to everything.
     """
     path = Path(path)
     if path.is_dir():
@@ -41,5 +42,6 @@ def load_object(path: str | os.PathLike, *, up_axis: str = "z", front_axis: str 
         return load_urdf(path, scale=scale, family=metadata.get("family"), metadata=metadata,
                          name=metadata.get("object_id"), ground_link=metadata.get("ground_link"))
     if suffix in MESH_SUFFIXES:
-        return load_mesh_object(path, up_axis=up_axis, front_axis=front_axis, scale=scale)
+        return load_mesh_object(path, up_axis=up_axis, front_axis=front_axis, scale=scale,
+                                part_labels=mesh_part_labels)
     raise ObjectLoadError(f"{path}: unsupported object file; give a URDF, an object folder or a mesh ({', '.join(MESH_SUFFIXES)})")

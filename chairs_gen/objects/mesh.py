@@ -1,4 +1,5 @@
-"""Plain meshes (OBJ/PLY/STL/GLB...) as one rigid part of category `other`."""
+"""Plain meshes (OBJ/PLY/STL/GLB...) as one rigid part, its faces labelled by CHAIRS category
+from their geometry (`part_labels`) or all `other`."""
 
 from __future__ import annotations
 
@@ -11,8 +12,10 @@ import trimesh
 from chairs_gen.errors import ObjectLoadError
 from chairs_gen.objects.articulated import ArticulatedObject, Part
 from chairs_gen.objects.checks import check_mesh, check_units
+from chairs_gen.objects.part_labels import chair_part_labels
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
+LABEL_EDGE = 0.03  # m: the longest edge of a face labelled as a whole
 AXES = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1), "-x": (-1, 0, 0), "-y": (0, -1, 0), "-z": (0, 0, -1)}
 
 
@@ -31,8 +34,11 @@ def axes_rotation(up_axis: str = "z", front_axis: str = "x") -> np.ndarray:
 
 
 def load_mesh_object(path: str | os.PathLike, *, up_axis: str = "z", front_axis: str = "x",
-                     scale: float = 1.0) -> ArticulatedObject:
-    """One rigid part `other`, rotated to Z up / +X front, scaled, centred and put on the floor."""
+                     scale: float = 1.0, part_labels: bool = True) -> ArticulatedObject:
+    """One rigid part `other`, rotated to Z up / +X front, scaled, centred and put on the floor.
+    `part_labels`: each face's CHAIRS category guessed from where it lies against the seat
+    (`part_labels.chair_part_labels`), which the diffusion model's object encoder reads (its
+    training objects are all labelled); False: every face `other`."""
     path = Path(path)
     if not path.is_file():
         raise ObjectLoadError(f"{path}: no such file")
@@ -49,4 +55,11 @@ def load_mesh_object(path: str | os.PathLike, *, up_axis: str = "z", front_axis:
     low, high = mesh.bounds
     mesh.apply_translation([-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]])
     name = path.stem
-    return ArticulatedObject(name, [name], [Part(name, "other", mesh)], [], source=str(path))
+    face_labels = None
+    if part_labels:
+        # one label per face: large faces (a box's side spans seat and back) are split first, the
+        # surface itself unchanged
+        vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=LABEL_EDGE)
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        face_labels = chair_part_labels(mesh.triangles_center, mesh.face_normals, mesh.area_faces)
+    return ArticulatedObject(name, [name], [Part(name, "other", mesh, face_labels)], [], source=str(path))

@@ -13,8 +13,10 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 import torch
+import trimesh
 
-from chairs_gen.objects.articulated import ArticulatedObject
+from chairs_gen.objects.articulated import ArticulatedObject, Part
+from chairs_gen.objects.categories import CATEGORIES
 from chairs_gen.viz.recording import recording
 
 # One colour per CHAIRS category (RGB, 0-255), distinct on a dark background.
@@ -39,26 +41,37 @@ def _log_transforms(rec: rr.RecordingStream, entity: str, obj: ArticulatedObject
                 static=static)
 
 
+def _category_meshes(part: Part) -> list[tuple[str, trimesh.Trimesh]]:
+    """(category, mesh) pieces to draw a part as: the part itself, or its faces split by their
+    labels where it has them (a plain mesh's)."""
+    if part.face_labels is None:
+        return [(part.category, part.mesh)]
+    return [(CATEGORIES[label], part.mesh.submesh([np.nonzero(part.face_labels == label)[0]], append=True))
+            for label in np.unique(part.face_labels)]
+
+
 def log_object(rec: rr.RecordingStream, obj: ArticulatedObject, state=None, entity: str = "object",
                points: bool = True) -> None:
     """Log `obj` at `state` (default state if None): part meshes by category, surface points."""
     state = obj.default_state if state is None else obj.as_states(state)[0]
     for part in obj.parts:
-        mesh = part.mesh
-        rec.log(
-            f"{entity}/{part.name}/mesh",
-            rr.Mesh3D(vertex_positions=mesh.vertices.astype(np.float32), triangle_indices=mesh.faces.astype(np.uint32),
-                      vertex_normals=mesh.vertex_normals.astype(np.float32),
-                      albedo_factor=CATEGORY_COLORS[part.category]),
-            static=True,
-        )
+        pieces = _category_meshes(part)
+        for category, mesh in pieces:
+            rec.log(
+                f"{entity}/{part.name}/mesh" + (f"/{category}" if len(pieces) > 1 else ""),
+                rr.Mesh3D(vertex_positions=mesh.vertices.astype(np.float32),
+                          triangle_indices=mesh.faces.astype(np.uint32),
+                          vertex_normals=mesh.vertex_normals.astype(np.float32),
+                          albedo_factor=CATEGORY_COLORS[category]),
+                static=True,
+            )
     _log_transforms(rec, entity, obj, state, static=True)
     if points:  # in part frames, under each part, so they follow the part's transform
         local, _, labels, part_index = obj.part_frame_surface_points(SURFACE_POINTS, seed=0)
+        colors = np.array([CATEGORY_COLORS[name] for name in CATEGORIES], dtype=np.uint8)[labels.cpu().numpy()]
         for i, part in enumerate(obj.parts):
-            sel = part_index == i
-            rec.log(f"{entity}/{part.name}/points",
-                    rr.Points3D(local[sel].cpu().numpy(), colors=CATEGORY_COLORS[part.category], radii=0.004),
+            sel = (part_index == i).cpu().numpy()
+            rec.log(f"{entity}/{part.name}/points", rr.Points3D(local[sel].cpu().numpy(), colors=colors[sel], radii=0.004),
                     static=True)
     rec.log(f"{entity}_info", rr.TextDocument("```json\n" + json.dumps(obj.info(state), indent=2) + "\n```",
                                               media_type=rr.MediaType.MARKDOWN), static=True)

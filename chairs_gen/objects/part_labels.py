@@ -1,0 +1,100 @@
+"""CHAIRS part categories guessed from geometry alone, for meshes that carry none.
+
+A plain mesh is one rigid part of category `other`, and the diffusion model's object encoder reads
+each surface point's part category (the training objects are all labelled): a chair given as a mesh
+is then unlike anything it was trained on, and most of its candidates sink into the seat
+(docs/results.md, 2026-12-25 06:01). `chair_part_labels` labels surface elements (face centres or
+points, with normals and areas) in the canonical frame (Z up, +X the way a seated person faces, +Y
+their left, floor at z = 0) by where they lie against the seat:
+
+- the seat height is the height that holds the most upward-facing area between 0.2 and 1.0 m;
+  the seat's footprint is the extent in x and y of the upward-facing area at that height, and its
+  underside the highest downward-facing area under it (a thin board or a thick cushion);
+- chair_seat: within the footprint, from the underside to 4 cm above the seat height, and above
+  that in the footprint's front half (cushions, a sloping seat);
+- chair_back: above the seat in the footprint's rear half, and behind the footprint above the
+  underside (chair_head: more than 60 cm over the seat);
+- chair_arm_left / chair_arm_right: beside the footprint (+Y is left), above the underside;
+- chair_base: everything else (below the seat, legs, a pedestal).
+
+Objects without an upward-facing surface in that range (nothing to sit on) stay `other`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from chairs_gen.objects.categories import CATEGORY_INDEX
+
+SEAT_RANGE = (0.2, 1.0)  # m: where a seat's top can be
+FACING = 0.8  # |normal z| above which an element faces up (or down)
+BIN = 0.02  # m: the height histograms' bins, and the footprint's tolerance
+SEAT_ABOVE = 0.04  # m: the seat's slab reaches this far over its height
+UNDERSIDE_SHARE = 0.2  # of the seat top's area: the least downward-facing area that is its underside
+HEAD_ABOVE = 0.6  # m over the seat: the back's top is a headrest
+
+
+CELL = 0.04  # m: the top-down view's cells
+
+
+def _visible_from_above(centres: np.ndarray) -> np.ndarray:
+    """(N,) True where an element is within BIN of the highest of the elements in its CELL x CELL
+    column: what a view from above sees (a seat's top, not the base's top under it)."""
+    cells = np.floor(centres[:, :2] / CELL).astype(np.int64)
+    _, column = np.unique(cells, axis=0, return_inverse=True)
+    column = column.reshape(-1)
+    highest = np.full(column.max() + 1, -np.inf)
+    np.maximum.at(highest, column, centres[:, 2])
+    return centres[:, 2] >= highest[column] - BIN
+
+
+def seat_surface(centres: np.ndarray, normals: np.ndarray, areas: np.ndarray):
+    """(height, underside, (x0, x1), (y0, y1)) of the seat, or None without an upward-facing
+    surface between `SEAT_RANGE`'s heights. Arrays: (N, 3), (N, 3), (N,)."""
+    z = centres[:, 2]
+    up = (normals[:, 2] > FACING) & (z > SEAT_RANGE[0]) & (z < SEAT_RANGE[1])
+    if not up.any():
+        return None
+    # the seat's height: the BIN-high slab whose upward faces seen from above hold the most area
+    seen = np.nonzero(up)[0][_visible_from_above(centres[up])]
+    bins = np.floor(z[seen] / BIN).astype(int)
+    totals = np.bincount(bins - bins.min(), weights=areas[seen])
+    height = (bins.min() + totals.argmax() + 0.5) * BIN
+    top = up & (np.abs(z - height) <= BIN)
+    top_area = float(areas[top].sum())
+    height = float(np.average(z[top], weights=areas[top]))
+    (x0, y0), (x1, y1) = centres[top, :2].min(0), centres[top, :2].max(0)
+    inside = ((centres[:, 0] >= x0 - BIN) & (centres[:, 0] <= x1 + BIN)
+              & (centres[:, 1] >= y0 - BIN) & (centres[:, 1] <= y1 + BIN))
+    down = inside & (normals[:, 2] < -FACING) & (z < height - BIN)
+    underside = height - 2 * BIN  # no underside seen (an open seat surface): a thin board
+    if down.any():
+        bins = np.floor(z[down] / BIN).astype(int)
+        totals = np.bincount(bins - bins.min(), weights=areas[down])
+        large = np.nonzero(totals >= UNDERSIDE_SHARE * top_area)[0]
+        if len(large):
+            underside = float((bins.min() + large.max()) * BIN)
+    return height, underside, (float(x0), float(x1)), (float(y0), float(y1))
+
+
+def chair_part_labels(centres: np.ndarray, normals: np.ndarray, areas: np.ndarray) -> np.ndarray:
+    """(N,) CHAIRS category indices (`categories.CATEGORY_INDEX`) of N surface elements (their
+    centres and normals (N, 3) in the canonical frame, areas (N,)); see the module docstring."""
+    centres, normals = np.asarray(centres, float), np.asarray(normals, float)
+    labels = np.full(len(centres), CATEGORY_INDEX["chair_base"], dtype=np.int64)
+    seat = seat_surface(centres, normals, np.asarray(areas, float))
+    if seat is None:
+        return np.full(len(centres), CATEGORY_INDEX["other"], dtype=np.int64)
+    height, underside, (x0, x1), (y0, y1) = seat
+    x, y, z = centres.T
+    in_depth, in_width = (x >= x0 - BIN) & (x <= x1 + BIN), (y >= y0 - BIN) & (y <= y1 + BIN)
+    above_underside, above = z >= underside - BIN / 2, z > height + SEAT_ABOVE
+    rear = x < (x0 + x1) / 2
+    labels[in_depth & in_width & above_underside] = CATEGORY_INDEX["chair_seat"]
+    labels[in_width & above & rear] = CATEGORY_INDEX["chair_back"]
+    labels[(x < x0 - BIN) & above_underside] = CATEGORY_INDEX["chair_back"]
+    labels[(labels == CATEGORY_INDEX["chair_back"]) & (z > height + HEAD_ABOVE)] = CATEGORY_INDEX["chair_head"]
+    beside = (x >= x0 - BIN) & above_underside & ~in_width
+    labels[beside & (y > y1)] = CATEGORY_INDEX["chair_arm_left"]
+    labels[beside & (y < y0)] = CATEGORY_INDEX["chair_arm_right"]
+    return labels

@@ -1,0 +1,116 @@
+"""Part categories guessed from a plain mesh's geometry (`objects.part_labels`, `load_mesh_object`)."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from chairs_gen.objects import load_object
+from chairs_gen.objects.categories import CATEGORIES, CATEGORY_INDEX
+from chairs_gen.objects.mesh import LABEL_EDGE, load_mesh_object
+from chairs_gen.objects.part_labels import chair_part_labels
+from chairs_gen.objects.procedural import generate_object
+
+SEAT_TOP = 0.47
+# the box chair's boxes touch (the back stands on the seat): merged, their shared corners are not watertight
+pytestmark = pytest.mark.filterwarnings("ignore:.*not watertight")
+
+
+def box(low, high) -> trimesh.Trimesh:
+    low, high = np.asarray(low, float), np.asarray(high, float)
+    mesh = trimesh.creation.box(extents=high - low)
+    mesh.apply_translation((low + high) / 2)
+    return mesh
+
+
+def box_chair() -> trimesh.Trimesh:
+    """Seat 44 x 44 cm with its top at 47 cm, a back to 1.15 m at the rear (-X), arms on both
+    sides (+Y is the sitter's left), four legs: the canonical frame, on the floor, centred."""
+    parts = [box([-0.22, -0.22, 0.42], [0.22, 0.22, SEAT_TOP]),
+             box([-0.22, -0.22, SEAT_TOP], [-0.17, 0.22, 1.15]),
+             box([-0.17, 0.22, 0.42], [0.20, 0.27, 0.67]),
+             box([-0.17, -0.27, 0.42], [0.20, -0.22, 0.67])]
+    parts += [box([x - 0.02, y - 0.02, 0.0], [x + 0.02, y + 0.02, 0.42]) for x in (-0.19, 0.19) for y in (-0.19, 0.19)]
+    return trimesh.util.concatenate(parts)
+
+
+@pytest.fixture(scope="module")
+def box_chair_object(tmp_path_factory):
+    path = tmp_path_factory.mktemp("mesh") / "box_chair.obj"
+    box_chair().export(path)
+    return load_object(path)
+
+
+def area_share(mesh, labels, region, category) -> float:
+    """The share of the area of the faces in `region` (F,) that is labelled `category`."""
+    areas = mesh.area_faces
+    assert region.sum() > 0
+    return float(areas[region & (labels == CATEGORY_INDEX[category])].sum() / areas[region].sum())
+
+
+def test_box_chair_regions_get_their_categories(box_chair_object):
+    part = box_chair_object.parts[0]
+    mesh, labels = part.mesh, part.face_labels
+    centres, normals = mesh.triangles_center, mesh.face_normals
+    x, y, z = centres.T
+    seat_top = (normals[:, 2] > 0.9) & (np.abs(z - SEAT_TOP) < 0.005) & (x > -0.17) & (np.abs(y) < 0.22)
+    assert area_share(mesh, labels, seat_top, "chair_seat") == 1.0
+    assert area_share(mesh, labels, z < 0.40, "chair_base") == 1.0  # the legs
+    back_front = (normals[:, 0] > 0.9) & (np.abs(x + 0.17) < 0.005) & (z > 0.7) & (z < 1.0)
+    assert area_share(mesh, labels, back_front, "chair_back") == 1.0
+    assert area_share(mesh, labels, (x < -0.17) & (z > 1.1), "chair_head") == 1.0  # 60 cm over the seat
+    # the arms, but for the 2 cm next to the seat's edge (the footprint's tolerance)
+    assert area_share(mesh, labels, (y > 0.24) & (z > 0.5) & (x > -0.15), "chair_arm_left") == 1.0
+    assert area_share(mesh, labels, (y < -0.24) & (z > 0.5) & (x > -0.15), "chair_arm_right") == 1.0
+
+
+def test_mirroring_left_and_right_swaps_the_arms_only(box_chair_object):
+    mesh = box_chair_object.parts[0].mesh
+    mirror = np.array([1.0, -1.0, 1.0])
+    labels = chair_part_labels(mesh.triangles_center, mesh.face_normals, mesh.area_faces)
+    mirrored = chair_part_labels(mesh.triangles_center * mirror, mesh.face_normals * mirror, mesh.area_faces)
+    left, right = CATEGORY_INDEX["chair_arm_left"], CATEGORY_INDEX["chair_arm_right"]
+    swapped = np.where(labels == left, right, np.where(labels == right, left, labels))
+    assert (labels == left).sum() > 0 and (labels == right).sum() > 0
+    np.testing.assert_array_equal(mirrored, swapped)
+
+
+def test_nothing_to_sit_on_stays_other():
+    column = box([-0.05, -0.05, 0.0], [0.05, 0.05, 1.3])  # its top above any seat
+    labels = chair_part_labels(column.triangles_center, column.face_normals, column.area_faces)
+    assert (labels == CATEGORY_INDEX["other"]).all()
+
+
+def test_labels_split_faces_without_changing_the_surface(box_chair_object, tmp_path):
+    mesh = box_chair_object.parts[0].mesh
+    original = box_chair()
+    assert mesh.area == pytest.approx(original.area, rel=1e-9)
+    assert mesh.volume == pytest.approx(original.volume, rel=1e-9)
+    assert mesh.edges_unique_length.max() <= LABEL_EDGE + 1e-9
+    path = tmp_path / "box_chair.obj"
+    original.export(path)
+    unlabelled = load_mesh_object(path, part_labels=False)
+    assert unlabelled.parts[0].face_labels is None
+    assert mesh.is_watertight == unlabelled.parts[0].mesh.is_watertight
+    _, _, labels, _ = unlabelled.part_frame_surface_points(512, seed=0)
+    assert (labels == CATEGORY_INDEX["other"]).all()
+    _, _, labels, _ = box_chair_object.part_frame_surface_points(512, seed=0)
+    assert {CATEGORIES[i] for i in labels.tolist()} >= {"chair_seat", "chair_back", "chair_base", "chair_arm_left"}
+
+
+FAMILIES = ("dining_chair", "armchair", "office_chair", "recliner", "sofa", "stool", "bar_stool", "bench",
+            "rocking_chair", "lounge_chair")
+
+
+def test_procedural_objects_labels_are_mostly_recovered_from_geometry():
+    """The generator's own part labels are the reference: the geometry alone recovers most of them."""
+    agreement, seat_recall = {}, {}
+    for family in FAMILIES:
+        obj = generate_object(family, seed=0)
+        sample = obj.surface_points(obj.default_state[None], n=2048)
+        truth = sample.labels.numpy()
+        guess = chair_part_labels(sample.points[0].numpy(), sample.normals[0].numpy(), np.ones(len(truth)))
+        agreement[family] = (guess == truth).mean()
+        seat = truth == CATEGORY_INDEX["chair_seat"]
+        seat_recall[family] = (guess[seat] == truth[seat]).mean()
+    assert np.mean(list(agreement.values())) > 0.85, agreement
+    assert min(seat_recall.values()) > 0.6, seat_recall  # the sofa's thick cushion is the hardest
