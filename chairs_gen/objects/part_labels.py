@@ -7,8 +7,8 @@ is then unlike anything it was trained on, and most of its candidates sink into 
 points, with normals and areas) in the canonical frame (Z up, +X the way a seated person faces, +Y
 their left, floor at z = 0) by where they lie against the seat:
 
-- the seat height is the height that holds the most upward-facing area between 0.2 and 1.0 m;
-  the seat's footprint is the extent in x and y of the upward-facing area at that height, and its
+- the seat height is the height that holds the most upward-facing area, seen from above (not the
+  top of a base under the seat), between 0.2 and 1.0 m; the seat's footprint is the extent in x and y of the upward-facing area at that height, and its
   underside the highest downward-facing area under it (a thin board or a thick cushion);
 - chair_seat: within the footprint, from the underside to 4 cm above the seat height, and above
   that in the footprint's front half (cushions, a sloping seat);
@@ -32,8 +32,6 @@ BIN = 0.02  # m: the height histograms' bins, and the footprint's tolerance
 SEAT_ABOVE = 0.04  # m: the seat's slab reaches this far over its height
 UNDERSIDE_SHARE = 0.2  # of the seat top's area: the least downward-facing area that is its underside
 HEAD_ABOVE = 0.6  # m over the seat: the back's top is a headrest
-
-
 CELL = 0.04  # m: the top-down view's cells
 
 
@@ -48,6 +46,17 @@ def _visible_from_above(centres: np.ndarray) -> np.ndarray:
     return centres[:, 2] >= highest[column] - BIN
 
 
+def _area_by_height(z: np.ndarray, areas: np.ndarray) -> tuple[int, np.ndarray]:
+    """The index of the lowest BIN-high slab holding any of the elements at heights `z`, and the
+    area in each slab from there up."""
+    bins = np.floor(z / BIN).astype(int)
+    return int(bins.min()), np.bincount(bins - bins.min(), weights=areas)
+
+
+def _within(values: np.ndarray, low: float, high: float) -> np.ndarray:
+    return (values >= low - BIN) & (values <= high + BIN)
+
+
 def seat_surface(centres: np.ndarray, normals: np.ndarray, areas: np.ndarray):
     """(height, underside, (x0, x1), (y0, y1)) of the seat, or None without an upward-facing
     surface between `SEAT_RANGE`'s heights. Arrays: (N, 3), (N, 3), (N,)."""
@@ -55,25 +64,19 @@ def seat_surface(centres: np.ndarray, normals: np.ndarray, areas: np.ndarray):
     up = (normals[:, 2] > FACING) & (z > SEAT_RANGE[0]) & (z < SEAT_RANGE[1])
     if not up.any():
         return None
-    # the seat's height: the BIN-high slab whose upward faces seen from above hold the most area
     seen = np.nonzero(up)[0][_visible_from_above(centres[up])]
-    bins = np.floor(z[seen] / BIN).astype(int)
-    totals = np.bincount(bins - bins.min(), weights=areas[seen])
-    height = (bins.min() + totals.argmax() + 0.5) * BIN
-    top = up & (np.abs(z - height) <= BIN)
-    top_area = float(areas[top].sum())
+    lowest, totals = _area_by_height(z[seen], areas[seen])
+    top = up & (np.abs(z - (lowest + totals.argmax() + 0.5) * BIN) <= BIN)
     height = float(np.average(z[top], weights=areas[top]))
     (x0, y0), (x1, y1) = centres[top, :2].min(0), centres[top, :2].max(0)
-    inside = ((centres[:, 0] >= x0 - BIN) & (centres[:, 0] <= x1 + BIN)
-              & (centres[:, 1] >= y0 - BIN) & (centres[:, 1] <= y1 + BIN))
-    down = inside & (normals[:, 2] < -FACING) & (z < height - BIN)
+    down = (_within(centres[:, 0], x0, x1) & _within(centres[:, 1], y0, y1)
+            & (normals[:, 2] < -FACING) & (z < height - BIN))
     underside = height - 2 * BIN  # no underside seen (an open seat surface): a thin board
     if down.any():
-        bins = np.floor(z[down] / BIN).astype(int)
-        totals = np.bincount(bins - bins.min(), weights=areas[down])
-        large = np.nonzero(totals >= UNDERSIDE_SHARE * top_area)[0]
+        lowest, totals = _area_by_height(z[down], areas[down])
+        large = np.nonzero(totals >= UNDERSIDE_SHARE * areas[top].sum())[0]
         if len(large):
-            underside = float((bins.min() + large.max()) * BIN)
+            underside = float((lowest + large.max()) * BIN)
     return height, underside, (float(x0), float(x1)), (float(y0), float(y1))
 
 
@@ -87,7 +90,7 @@ def chair_part_labels(centres: np.ndarray, normals: np.ndarray, areas: np.ndarra
         return np.full(len(centres), CATEGORY_INDEX["other"], dtype=np.int64)
     height, underside, (x0, x1), (y0, y1) = seat
     x, y, z = centres.T
-    in_depth, in_width = (x >= x0 - BIN) & (x <= x1 + BIN), (y >= y0 - BIN) & (y <= y1 + BIN)
+    in_depth, in_width = _within(x, x0, x1), _within(y, y0, y1)
     above_underside, above = z >= underside - BIN / 2, z > height + SEAT_ABOVE
     rear = x < (x0 + x1) / 2
     labels[in_depth & in_width & above_underside] = CATEGORY_INDEX["chair_seat"]
