@@ -540,9 +540,14 @@ def _object_arguments(parser: argparse.ArgumentParser) -> None:
                         help="mesh axis a seated person faces (plain meshes; default x)")
     parser.add_argument("--scale", type=_positive_float, default=1.0,
                         help="multiply coordinates by this (e.g. 0.001 for mm)")
-    parser.add_argument("--part-labels", dest="mesh_part_labels", action=argparse.BooleanOptionalAction,
-                        default=True, help="plain meshes: label each face seat, back, arm or base by where it lies against the seat, as the "
-                        "model's object encoder reads them (default); --no-part-labels: every face 'other'")
+    _part_labels_argument(parser)
+
+
+def _part_labels_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--part-labels", dest="mesh_part_labels", action=argparse.BooleanOptionalAction, default=True,
+                        help="plain meshes: label each face seat, back, arm or base by where it lies against the "
+                             "seat, as the model's object encoder reads them (default); --no-part-labels: every "
+                             "face 'other'")
 
 
 def _body_argument(parser: argparse.ArgumentParser) -> None:
@@ -735,9 +740,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--up-axis", default="z", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: up axis")
     sample.add_argument("--front-axis", default="x", choices=["x", "y", "z", "-x", "-y", "-z"], help="meshes: front axis")
     sample.add_argument("--scale", type=_positive_float, default=1.0, help="meshes: multiply coordinates by this")
-    sample.add_argument("--part-labels", dest="mesh_part_labels", action=argparse.BooleanOptionalAction,
-                        default=True, help="plain meshes: label each face seat, back, arm or base by where it lies against the seat, as the "
-                        "model's object encoder reads them (default); --no-part-labels: every face 'other'")
+    _part_labels_argument(sample)
     sample.add_argument("--interaction", help="ask for one interaction (a pose program the model knows); 'none': "
                         "the label dropped (the pose marginal); default: open, each sample's interaction drawn "
                         "from the model's p(interaction | object) where it has one")

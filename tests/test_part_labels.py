@@ -1,5 +1,7 @@
 """Part categories guessed from a plain mesh's geometry (`objects.part_labels`, `load_mesh_object`)."""
 
+import json
+
 import numpy as np
 import pytest
 import trimesh
@@ -114,3 +116,18 @@ def test_procedural_objects_labels_are_mostly_recovered_from_geometry():
         seat_recall[family] = (guess[seat] == truth[seat]).mean()
     assert np.mean(list(agreement.values())) > 0.85, agreement
     assert min(seat_recall.values()) > 0.6, seat_recall  # the sofa's thick cushion is the hardest
+
+
+def test_objects_info_reports_the_labels_and_the_option_turns_them_off(tmp_path):
+    from conftest import run_cli
+
+    path = tmp_path / "box_chair.obj"
+    box_chair().export(path)
+    labelled = run_cli("objects", "info", str(path), "--json")
+    assert labelled.returncode == 0, labelled.stderr
+    shares = json.loads(labelled.stdout)["parts"][0]["labels"]
+    assert sum(shares.values()) == pytest.approx(1.0, abs=1e-3)
+    assert shares["chair_seat"] > 0.15 and shares["chair_back"] > 0.15 and shares["chair_base"] > 0.1
+    unlabelled = run_cli("objects", "info", str(path), "--json", "--no-part-labels")
+    assert unlabelled.returncode == 0, unlabelled.stderr
+    assert "labels" not in json.loads(unlabelled.stdout)["parts"][0]
