@@ -34,7 +34,7 @@ def _load(args):
     from chairs_gen.objects import load_object
 
     return load_object(args.path, up_axis=args.up_axis, front_axis=args.front_axis, scale=args.scale,
-                       mesh_part_labels=args.mesh_part_labels)
+                       part_labels=args.part_labels)
 
 
 def _state(obj, args):
@@ -220,7 +220,7 @@ def _load_sample_object(args):
         if not Path(path).is_dir():
             raise ChairsGenError(f"{head}: no object {tail!r} in this prepared dataset")
     obj = load_object(path, up_axis=args.up_axis, front_axis=args.front_axis, scale=args.scale,
-                      mesh_part_labels=args.mesh_part_labels)
+                      part_labels=args.part_labels)
     return obj, obj.state(parse_state_args(args.state))
 
 
@@ -544,10 +544,10 @@ def _object_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _part_labels_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--part-labels", dest="mesh_part_labels", action=argparse.BooleanOptionalAction, default=True,
-                        help="plain meshes: label each face seat, back, arm or base by where it lies against the "
-                             "seat, as the model's object encoder reads them (default); --no-part-labels: every "
-                             "face 'other'")
+    parser.add_argument("--part-labels", action=argparse.BooleanOptionalAction, default=True,
+                        help="objects that name no parts (plain meshes, URDFs whose link names map to no CHAIRS "
+                             "part): label each face seat, back, arm or base by where it lies against the seat, "
+                             "as the model's object encoder reads them (default); --no-part-labels: 'other'")
 
 
 def _body_argument(parser: argparse.ArgumentParser) -> None:

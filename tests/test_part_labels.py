@@ -8,8 +8,8 @@ import trimesh
 
 from chairs_gen.objects import load_object
 from chairs_gen.objects.categories import CATEGORIES, CATEGORY_INDEX
-from chairs_gen.objects.mesh import LABEL_EDGE, load_mesh_object
-from chairs_gen.objects.part_labels import chair_part_labels
+from chairs_gen.objects.mesh import load_mesh_object
+from chairs_gen.objects.part_labels import LABEL_EDGE, chair_part_labels
 from chairs_gen.objects.procedural import generate_object
 
 SEAT_TOP = 0.47
@@ -131,3 +131,53 @@ def test_objects_info_reports_the_labels_and_the_option_turns_them_off(tmp_path)
     unlabelled = run_cli("objects", "info", str(path), "--json", "--no-part-labels")
     assert unlabelled.returncode == 0, unlabelled.stderr
     assert "labels" not in json.loads(unlabelled.stdout)["parts"][0]
+
+
+URDF = """<robot name="box_chair">
+  <link name="link_0"><visual><geometry><mesh filename="frame.obj"/></geometry></visual></link>
+  <link name="{back}"><visual><geometry><mesh filename="back.obj"/></geometry></visual></link>
+  <joint name="recline" type="revolute"><parent link="link_0"/><child link="{back}"/>
+    <origin xyz="-0.2 0 0.47"/><axis xyz="0 -1 0"/><limit lower="0" upper="0.4" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def write_box_chair_urdf(directory, back_link: str):
+    """The box chair as a URDF: the seat, arms and legs as `link_0`, the back as `back_link`
+    (its mesh in its own frame, at the recline joint) reclining about -Y."""
+    parts = box_chair().split(only_watertight=False)
+    back = [p for p in parts if p.bounds[1, 2] > 1.0]
+    frame = [p for p in parts if p.bounds[1, 2] <= 1.0]
+    assert len(back) == 1
+    back = back[0].copy()
+    back.apply_translation([0.2, 0.0, -SEAT_TOP])
+    back.export(directory / "back.obj")
+    trimesh.util.concatenate(frame).export(directory / "frame.obj")
+    path = directory / "chair.urdf"
+    path.write_text(URDF.format(back=back_link))
+    return path
+
+
+def test_urdf_links_without_part_names_are_labelled_from_geometry(tmp_path):
+    obj = load_object(write_box_chair_urdf(tmp_path, "link_1"))
+    assert obj.part_categories == ["other", "other"]
+    frame, back = obj.parts
+    z = back.mesh.triangles_center[:, 2]  # the back's frame is at the seat's top: heights over the seat
+    assert area_share(back.mesh, back.face_labels, (z > 0.08) & (z < 0.58), "chair_back") == 1.0
+    assert area_share(back.mesh, back.face_labels, z > 0.62, "chair_head") == 1.0  # 60 cm over the seat
+    x, y, z = frame.mesh.triangles_center.T
+    seat_top = (frame.mesh.face_normals[:, 2] > 0.9) & (np.abs(z - SEAT_TOP) < 0.005) & (x > -0.15)
+    assert area_share(frame.mesh, frame.face_labels, seat_top, "chair_seat") == 1.0
+    # the labels belong to the faces: reclined, the back's points keep theirs
+    _, _, labels, part_index = obj.part_frame_surface_points(1024, seed=0)
+    reclined = obj.surface_points(obj.state({"recline": 0.4}), n=1024)
+    assert (reclined.labels == labels).all()
+    assert (labels[part_index == 1] == CATEGORY_INDEX["chair_back"]).float().mean() > 0.7
+
+
+def test_urdf_links_with_part_names_keep_them(tmp_path):
+    obj = load_object(write_box_chair_urdf(tmp_path, "backrest"))
+    assert obj.part_categories == ["other", "chair_back"]
+    assert all(p.face_labels is None for p in obj.parts)
+    unlabelled = load_object(write_box_chair_urdf(tmp_path, "link_1"), part_labels=False)
+    assert all(p.face_labels is None for p in unlabelled.parts)

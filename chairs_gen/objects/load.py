@@ -16,11 +16,12 @@ OBJECT_METADATA = "object.json"
 
 
 def load_object(path: str | os.PathLike, *, up_axis: str = "z", front_axis: str = "x",
-                scale: float = 1.0, mesh_part_labels: bool = True) -> ArticulatedObject:
+                scale: float = 1.0, part_labels: bool = True) -> ArticulatedObject:
     """Load a URDF, an object folder (`object.urdf` + `object.json`) or a plain mesh.
 
-    `up_axis`, `front_axis` and `mesh_part_labels` (`load_mesh_object`'s `part_labels`) apply to
-    plain meshes; `scale` to everything.
+    `up_axis` and `front_axis` apply to plain meshes; `scale` to everything; `part_labels`: parts
+    that name no CHAIRS category (a plain mesh, a URDF whose link names map to none) get each face's
+    category from the geometry (`part_labels.labelled_parts`).
     """
     path = Path(path)
     if path.is_dir():
@@ -40,8 +41,9 @@ def load_object(path: str | os.PathLike, *, up_axis: str = "z", front_axis: str 
             except json.JSONDecodeError as exc:
                 raise ObjectLoadError(f"{metadata_path}: malformed JSON ({exc})") from None
         return load_urdf(path, scale=scale, family=metadata.get("family"), metadata=metadata,
-                         name=metadata.get("object_id"), ground_link=metadata.get("ground_link"))
+                         name=metadata.get("object_id"), ground_link=metadata.get("ground_link"),
+                         part_labels=part_labels)
     if suffix in MESH_SUFFIXES:
         return load_mesh_object(path, up_axis=up_axis, front_axis=front_axis, scale=scale,
-                                part_labels=mesh_part_labels)
+                                part_labels=part_labels)
     raise ObjectLoadError(f"{path}: unsupported object file; give a URDF, an object folder or a mesh ({', '.join(MESH_SUFFIXES)})")

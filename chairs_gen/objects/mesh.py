@@ -12,10 +12,9 @@ import trimesh
 from chairs_gen.errors import ObjectLoadError
 from chairs_gen.objects.articulated import ArticulatedObject, Part
 from chairs_gen.objects.checks import check_mesh, check_units
-from chairs_gen.objects.part_labels import chair_part_labels
+from chairs_gen.objects.part_labels import labelled_parts
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
-LABEL_EDGE = 0.03  # m: the longest edge of a face labelled as a whole
 AXES = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1), "-x": (-1, 0, 0), "-y": (0, -1, 0), "-z": (0, 0, -1)}
 
 
@@ -37,7 +36,7 @@ def load_mesh_object(path: str | os.PathLike, *, up_axis: str = "z", front_axis:
                      scale: float = 1.0, part_labels: bool = True) -> ArticulatedObject:
     """One rigid part `other`, rotated to Z up / +X front, scaled, centred and put on the floor.
     `part_labels`: each face's CHAIRS category guessed from where it lies against the seat
-    (`part_labels.chair_part_labels`), which the diffusion model's object encoder reads (its
+    (`part_labels.labelled_parts`), which the diffusion model's object encoder reads (its
     training objects are all labelled); False: every face `other`."""
     path = Path(path)
     if not path.is_file():
@@ -55,11 +54,7 @@ def load_mesh_object(path: str | os.PathLike, *, up_axis: str = "z", front_axis:
     low, high = mesh.bounds
     mesh.apply_translation([-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]])
     name = path.stem
-    face_labels = None
+    parts = [Part(name, "other", mesh)]
     if part_labels:
-        # one label per face: large faces (a box's side spans seat and back) are split first, the
-        # surface itself unchanged
-        vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=LABEL_EDGE)
-        mesh = trimesh.Trimesh(vertices, faces, process=False)
-        face_labels = chair_part_labels(mesh.triangles_center, mesh.face_normals, mesh.area_faces)
-    return ArticulatedObject(name, [name], [Part(name, "other", mesh, face_labels)], [], source=str(path))
+        parts = labelled_parts(parts, np.eye(4)[None])
+    return ArticulatedObject(name, [name], parts, [], source=str(path))

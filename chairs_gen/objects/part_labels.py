@@ -1,8 +1,9 @@
-"""CHAIRS part categories guessed from geometry alone, for meshes that carry none.
+"""CHAIRS part categories guessed from geometry alone, for objects that name none.
 
-A plain mesh is one rigid part of category `other`, and the diffusion model's object encoder reads
-each surface point's part category (the training objects are all labelled): a chair given as a mesh
-is then unlike anything it was trained on, and most of its candidates sink into the seat
+A plain mesh is one rigid part of category `other` (and so is every link of a URDF whose link
+names map to no CHAIRS category, `categories.category_from_link_name`), and the diffusion model's
+object encoder reads each surface point's part category (the training objects are all labelled):
+such an object is then unlike anything it was trained on, and most of its candidates sink into the seat
 (docs/results.md, 2026-12-25 06:01). `chair_part_labels` labels surface elements (face centres or
 points, with normals and areas) in the canonical frame (Z up, +X the way a seated person faces, +Y
 their left, floor at z = 0) by where they lie against the seat:
@@ -23,7 +24,9 @@ Objects without an upward-facing surface in that range (nothing to sit on) stay 
 from __future__ import annotations
 
 import numpy as np
+import trimesh
 
+from chairs_gen.objects.articulated import Part
 from chairs_gen.objects.categories import CATEGORY_INDEX
 
 SEAT_RANGE = (0.2, 1.0)  # m: where a seat's top can be
@@ -33,6 +36,7 @@ SEAT_ABOVE = 0.04  # m: the seat's slab reaches this far over its height
 UNDERSIDE_SHARE = 0.2  # of the seat top's area: the least downward-facing area that is its underside
 HEAD_ABOVE = 0.6  # m over the seat: the back's top is a headrest
 CELL = 0.04  # m: the top-down view's cells
+LABEL_EDGE = 0.03  # m: the longest edge of a face labelled as a whole
 
 
 def _visible_from_above(centres: np.ndarray) -> np.ndarray:
@@ -101,3 +105,19 @@ def chair_part_labels(centres: np.ndarray, normals: np.ndarray, areas: np.ndarra
     labels[beside & (y > y1)] = CATEGORY_INDEX["chair_arm_left"]
     labels[beside & (y < y0)] = CATEGORY_INDEX["chair_arm_right"]
     return labels
+
+
+def labelled_parts(parts: list[Part], world_t_part: np.ndarray) -> list[Part]:
+    """`parts` with `face_labels` from `chair_part_labels` over all of them together, posed by
+    `world_t_part` (P, 4, 4; the canonical frame at the default state). Each mesh is first split
+    to edges of at most LABEL_EDGE (`trimesh.remesh.subdivide_to_size`, the surface unchanged), so
+    that one label per face is enough (a box's side can span seat and back)."""
+    meshes = [trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(p.mesh.vertices, p.mesh.faces, max_edge=LABEL_EDGE),
+                              process=False) for p in parts]
+    rotations, translations = world_t_part[:, :3, :3], world_t_part[:, :3, 3]
+    centres = np.concatenate([m.triangles_center @ r.T + t for m, r, t in zip(meshes, rotations, translations)])
+    normals = np.concatenate([m.face_normals @ r.T for m, r in zip(meshes, rotations)])
+    labels = chair_part_labels(centres, normals, np.concatenate([m.area_faces for m in meshes]))
+    ends = np.cumsum([len(m.faces) for m in meshes])[:-1]
+    return [Part(p.name, p.category, m, face_labels)
+            for p, m, face_labels in zip(parts, meshes, np.split(labels, ends))]

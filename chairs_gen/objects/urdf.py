@@ -20,6 +20,7 @@ from chairs_gen.errors import ObjectLoadError
 from chairs_gen.objects.articulated import ArticulatedObject, Joint, Part
 from chairs_gen.objects.categories import category_from_link_name
 from chairs_gen.objects.checks import check_mesh, check_units
+from chairs_gen.objects.part_labels import labelled_parts
 
 SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic", "fixed")
 # yourdfpy only logs unresolvable mesh paths; this loader checks them itself and raises instead.
@@ -88,8 +89,11 @@ def _check_tree(robot: yourdfpy.Robot, path: Path) -> str:
 
 def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None = None,
               metadata: dict | None = None, name: str | None = None,
-              ground_link: str | None = None) -> ArticulatedObject:
-    """Load a URDF as an `ArticulatedObject` (standing on the floor, z = 0, at its default state)."""
+              ground_link: str | None = None, part_labels: bool = True) -> ArticulatedObject:
+    """Load a URDF as an `ArticulatedObject` (standing on the floor, z = 0, at its default state).
+    `part_labels`: where no link's name maps to a CHAIRS category, each face's category is guessed
+    from the object's geometry at its default state (`part_labels.labelled_parts`), as for a plain
+    mesh; False: such links stay `other`."""
     path = Path(path)
     if not path.is_file():
         raise ObjectLoadError(f"{path}: no such file")
@@ -141,11 +145,15 @@ def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None
     if not parts:
         raise ObjectLoadError(f"{path}: no link has geometry")
 
-    obj = ArticulatedObject(
-        name or robot.name or path.stem, [l.name for l in robot.links], parts, joints,
-        family=family, metadata=metadata, source=str(path), ground_link=ground_link,
-    )
+    def build(parts):
+        return ArticulatedObject(name or robot.name or path.stem, [l.name for l in robot.links], parts, joints,
+                                 family=family, metadata=metadata, source=str(path), ground_link=ground_link)
+
+    obj = build(parts)
     check_units(obj.bounds(), str(path))
+    if part_labels and all(p.category == "other" for p in parts):
+        world_t_part = obj.part_transforms(obj.default_state[None])[0].detach().cpu().double().numpy()
+        obj = build(labelled_parts(parts, world_t_part))
     return obj
 
 
