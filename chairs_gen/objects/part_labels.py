@@ -9,8 +9,9 @@ points, with normals and areas) in the canonical frame (Z up, +X the way a seate
 their left, floor at z = 0) by where they lie against the seat:
 
 - the seat height is the height that holds the most upward-facing area, seen from above (not the
-  top of a base under the seat), between 0.2 and 1.0 m; the seat's footprint is the extent in x and y of the upward-facing area at that height, and its
-  underside the highest downward-facing area under it (a thin board or a thick cushion);
+  top of a base under the seat), between 0.2 and 1.0 m; the seat's footprint is the extent in x
+  and y of the upward-facing area at that height, and its underside the highest downward-facing
+  area under it (a thin board or a thick cushion);
 - chair_seat: within the footprint, from the underside to 4 cm above the seat height, and above
   that in the footprint's front half (cushions, a sloping seat);
 - chair_back: above the seat in the footprint's rear half, and behind the footprint above the
@@ -88,10 +89,10 @@ def chair_part_labels(centres: np.ndarray, normals: np.ndarray, areas: np.ndarra
     """(N,) CHAIRS category indices (`categories.CATEGORY_INDEX`) of N surface elements (their
     centres and normals (N, 3) in the canonical frame, areas (N,)); see the module docstring."""
     centres, normals = np.asarray(centres, float), np.asarray(normals, float)
-    labels = np.full(len(centres), CATEGORY_INDEX["chair_base"], dtype=np.int64)
     seat = seat_surface(centres, normals, np.asarray(areas, float))
     if seat is None:
         return np.full(len(centres), CATEGORY_INDEX["other"], dtype=np.int64)
+    labels = np.full(len(centres), CATEGORY_INDEX["chair_base"], dtype=np.int64)
     height, underside, (x0, x1), (y0, y1) = seat
     x, y, z = centres.T
     in_depth, in_width = _within(x, x0, x1), _within(y, y0, y1)
