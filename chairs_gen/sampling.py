@@ -430,7 +430,7 @@ def sampler_and_guidance(model, body: BodyModel, obj: ArticulatedObject, state: 
     from chairs_gen.models.guidance import InteractionObjective
 
     temperature = model.sampling_temperature(settings.temperature, settings.translation_temperature)
-    # guidance gated to the low-noise steps pushes at each of them (at most 22 of the shipped model's 100):
+    # guidance gated to the low-noise steps pushes at each of them (21 of the shipped model's 100: step 0 is not guided):
     # then fewer DDIM steps guide as strongly as all of them (`DDIMSampler`, docs/results.md 2026-12-22)
     sampler = (DDIMSampler(model.schedule, steps=settings.steps, eta=settings.eta, temperature=temperature,
                            guidance_per_step=settings.guidance_min_alpha_cumprod > 0)

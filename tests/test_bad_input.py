@@ -232,6 +232,16 @@ def test_written_files_get_the_usual_mode(tmp_path):
     assert (tmp_path / "a.json").stat().st_mode & 0o777 == 0o644  # not mkstemp's private 0600
 
 
+def test_written_folders_get_the_usual_mode(tmp_path, monkeypatch):
+    from chairs_gen import files
+
+    monkeypatch.setattr(files, "_UMASK", 0o022)
+    with files.atomic_directory(tmp_path / "dataset") as tmp:
+        (tmp / "manifest.json").write_text("{}")
+    assert (tmp_path / "dataset").stat().st_mode & 0o777 == 0o755  # not mkdtemp's private 0700
+    assert (tmp_path / "dataset" / "manifest.json").read_text() == "{}"
+
+
 def test_urdf_of_many_open_mesh_files_warns_once(tmp_path):
     """A PartNet-Mobility link is dozens of open OBJ pieces: one warning line names the link."""
     visuals = []
