@@ -20,6 +20,14 @@ from chairs_gen import __version__
 from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, with its errors one line (argparse prints the whole usage first, 20 lines for
+    `sample`); subcommand parsers inherit it."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (`{self.prog} --help` lists the options)\n")
+
+
 class _ListOption(argparse.Action):
     """A list option (nargs "*" or "+") that may also be given more than once: `--set a=1 --set b=2`
     reads as `--set a=1 b=2` (argparse's own nargs keeps only the last use, silently). The default
@@ -262,7 +270,9 @@ def cmd_sample(args) -> int:
     if not args.filter:
         _warn_unused_filter_options(args, "with --no-filter")
     obj, state = _load_sample_object(args)
-    models = load_sampling_models(args.checkpoint, args.prior, args.body, use_prior=args.filter)
+    # without the filter, a prior is loaded only to score the samples where one is given
+    use_prior = not args.no_prior and (args.filter or args.prior is not None)
+    models = load_sampling_models(args.checkpoint, args.prior, args.body, use_prior=use_prior)
     model, num_points, body, prior = models.model, models.num_points, models.body, models.prior
     settings = SampleSettings(n=args.n, interaction=args.interaction, sampler=args.sampler, steps=args.steps,
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
@@ -311,13 +321,30 @@ def cmd_sample(args) -> int:
     return 0
 
 
-def _announce_recording(path, spawn: bool) -> None:
+def _viewer() -> tuple[str | None, str]:
+    """The rerun viewer `--spawn` starts, or None and why it cannot start here."""
     import shutil
+    from pathlib import Path
+
+    beside = Path(sys.executable).with_name("rerun")  # the environment's own, where it is not activated
+    viewer = str(beside) if beside.is_file() else shutil.which("rerun")
+    if viewer is None:
+        return None, "no rerun viewer installed"
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return None, "no display: $DISPLAY and $WAYLAND_DISPLAY are unset"
+    return viewer, ""
+
+
+def _announce_recording(path, spawn: bool) -> None:
     import subprocess
 
-    if spawn and shutil.which("rerun") and (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        subprocess.Popen(["rerun", str(path)])
-        print(f"wrote {path}; opened the viewer")
+    if spawn:
+        viewer, why_not = _viewer()
+        if viewer:
+            subprocess.Popen([viewer, str(path)])
+            print(f"wrote {path}; opened the viewer")
+            return
+        print(f"wrote {path}; the viewer cannot start here ({why_not}); open it with: rerun {path}")
     else:
         print(f"wrote {path}; open it with: rerun {path}")
 
@@ -361,7 +388,7 @@ def cmd_view(args) -> int:
 def cmd_evaluate(args) -> int:
     from tqdm import tqdm
 
-    from chairs_gen.eval.evaluate import evaluate
+    from chairs_gen.eval.evaluate import evaluate, summary_table
     from chairs_gen.files import write_json
     from chairs_gen.train.checkpoint import read_config
 
@@ -372,15 +399,17 @@ def cmd_evaluate(args) -> int:
     _warn_filter_options_without_filtered_variant(args)
     with tqdm(desc="evaluate", unit="set", disable=args.quiet) as bar:  # closed (its line ended) on an error too
         result = evaluate(args.checkpoint, args.data, split=args.split, n=args.n, variants=args.variant,
-                          prior=args.prior, seed=args.seed, progress=lambda _: bar.update(),
+                          prior=_evaluation_prior(args, args.checkpoint), seed=args.seed, progress=lambda _: bar.update(),
                           filter_options=_filter_options(args), sampling_options=_sampling_options(args))
     for variant, values in result["variants"].items():
-        overall = values["overall"]
-        print(f"{variant}: " + (", ".join(f"{k} {v:.4g}" for k, v in overall.items()) if overall["samples"]
-                                else "no sample passed the filter"))
+        rows = {**values["objects"], "all objects": values["overall"]}
         if "articulated" in values:
-            print(f"{variant}, articulated objects only: "
-                  + ", ".join(f"{k} {v:.4g}" for k, v in values["articulated"].items()))
+            rows["articulated objects"] = values["articulated"]
+        print(f"\n{variant}\n" + summary_table(rows, "object"))
+        if values["fallback_draws"]:
+            draws = sum(values["fallback_draws"].values())
+            warnings.warn(f"{variant}: in {draws} draw(s) nothing passed the filter "
+                          f"({', '.join(values['fallback_draws'])}); their best-ranked samples count", ChairsGenWarning)
     if args.json:
         write_json(args.json, {k: v for k, v in result.items()})
         print(f"wrote {args.json}")
@@ -393,8 +422,8 @@ def _evaluate_prior(args) -> int:
     from chairs_gen.eval.prior import NEGATIVES_SEED, evaluate_prior
     from chairs_gen.files import write_json
 
-    if args.prior:
-        raise ChairsGenError("--prior goes with a diffusion --checkpoint; this checkpoint is itself a prior")
+    if args.prior or args.no_prior:
+        raise ChairsGenError("--prior and --no-prior go with a diffusion --checkpoint; this checkpoint is itself a prior")
     if _sampling_options(args):
         raise ChairsGenError("--steps, --temperature and --translation-temperature go with a diffusion --checkpoint; "
                              "a prior is not sampled")
@@ -428,11 +457,14 @@ def cmd_compare(args) -> int:
         name, sep, path = item.partition("=")
         if not sep or not name or not path:
             raise ChairsGenError(f"--run {item!r}: expected NAME=CHECKPOINT")
+        if name in runs:
+            raise ChairsGenError(f"--run {item!r}: the name {name!r} is given twice")
         runs[name] = path
     _warn_filter_options_without_filtered_variant(args)
+    prior = _evaluation_prior(args, next(iter(runs.values())))
     with tqdm(desc="compare", unit="set", disable=args.quiet) as bar:
         compare(runs, args.data, args.out, split=args.split, n=args.n, variants=args.variant, seed=args.seed,
-                progress=lambda _: bar.update(), prior=args.prior, filter_options=_filter_options(args),
+                progress=lambda _: bar.update(), prior=prior, filter_options=_filter_options(args),
                 sampling_options=_sampling_options(args))
     print(f"wrote {args.out}/report.md, plots and samples.rrd")
     return 0
@@ -464,7 +496,7 @@ def cmd_data_view(args) -> int:
     states = torch.as_tensor(np.stack([data["joint_values"][dataset.rows[i][1]] for i in rows]))
     body = load_body_model(args.body or spec_of_model_name(manifest.get("body")))
     programs = [str(data["program"][dataset.rows[i][1]]) for i in rows]
-    write_samples_recording(args.rrd, dataset.object(object_id), states, body, params, None,
+    write_samples_recording(args.rrd, dataset.object(object_id), states, body, params, None, labels=programs,
                             title=f"{object_id}: {len(rows)} ground-truth interactions ({', '.join(sorted(set(programs)))})")
     _announce_recording(args.rrd, False)
     return 0
@@ -585,6 +617,25 @@ def _part_labels_argument(parser: argparse.ArgumentParser, default: bool | None 
                              "(default); --no-part-labels: names only, unnamed faces 'other'")
 
 
+def _prior_arguments(parser: argparse.ArgumentParser, help: str) -> None:
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--prior", help=help)
+    group.add_argument("--no-prior", action="store_true",
+                       help="no interaction prior: no prior score, and the filter ranks by penetration and contact only")
+
+
+def _evaluation_prior(args, checkpoint: str) -> str | None:
+    """`evaluate`'s and `compare`'s prior, as `sample` chooses it: --prior, none with --no-prior,
+    else the shipped one where it scores the body `checkpoint` was trained with."""
+    from chairs_gen.sampling import shipped_prior_for
+    from chairs_gen.train.checkpoint import read_config
+
+    if args.no_prior or args.prior:
+        return args.prior
+    shipped = shipped_prior_for(read_config(checkpoint).get("model", {}).get("data", {}).get("body") or "open")
+    return str(shipped) if shipped else None
+
+
 def _body_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--body", default=None, help="open (default) | smplx[:PATH][:GENDER]")
 
@@ -651,7 +702,7 @@ def build_parser() -> argparse.ArgumentParser:
     from chairs_gen.objects.procedural import FAMILIES
     from chairs_gen.sampling import SAMPLERS, SampleSettings
 
-    parser = argparse.ArgumentParser(prog="chairs-gen", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="chairs-gen", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"chairs-gen {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -778,7 +829,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "from the model's p(interaction | object) where it has one")
     sample.add_argument("--n", type=_positive_int, default=defaults.n, help="samples to keep")
     sample.add_argument("--checkpoint", help="diffusion checkpoint folder (default: the shipped model)")
-    sample.add_argument("--prior", help="interaction prior checkpoint (default: the shipped prior, if any)")
+    _prior_arguments(sample, "interaction prior checkpoint (default: the shipped prior, where it scores the model's "
+                             "body; with --no-filter: none unless given, then it scores the samples)")
     _body_argument(sample)
     sample.add_argument("--sampler", choices=list(SAMPLERS), default=defaults.sampler)
     sample.add_argument("--cfg-scale", type=_finite_float, default=defaults.cfg_scale,
@@ -845,7 +897,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--variant", nargs="*", action=_ListOption,
                           default=["plain", "guided", "filtered", "guided+filtered"],
                           choices=["plain", "guided", "filtered", "guided+filtered"])
-    evaluate.add_argument("--prior", help="interaction prior checkpoint (adds the prior score; the filter ranks by it)")
+    _prior_arguments(evaluate, "interaction prior checkpoint (the prior score of every variant; the filter ranks by it; "
+                               "default: the shipped prior, where it scores the model's body)")
     _sampling_arguments(evaluate)  # for every variant
     _filter_selection_arguments(evaluate, defaults)  # for the filtered variants
     evaluate.add_argument("--seed", type=int, default=0)
@@ -864,8 +917,8 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--n", type=_positive_int, default=16)
     comp.add_argument("--variant", nargs="*", action=_ListOption, default=["plain", "guided+filtered"],
                       choices=["plain", "guided", "filtered", "guided+filtered"])
-    comp.add_argument("--prior", help="interaction prior checkpoint for every run (adds the prior score; the filter "
-                                      "ranks by it)")
+    _prior_arguments(comp, "interaction prior checkpoint for every run (the prior score; the filter ranks by it; "
+                           "default: the shipped prior, where it scores the first run's body)")
     _sampling_arguments(comp)  # for every variant of every run
     _filter_selection_arguments(comp, defaults)  # for the filtered variants
     comp.add_argument("--seed", type=int, default=0)

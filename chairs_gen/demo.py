@@ -19,7 +19,7 @@ DEMO_OBJECTS = (
     ("office_chair", 2, [{}, {"seat_lift": 0.05, "back_recline": 0.35}]),
     ("recliner", 0, [{}, {"back_recline": 0.5}]),
     ("sofa", 0, [{}]),
-    ("stool", 5, [{}]),
+    ("stool", 5, [{}, {"seat_lift": 0.025, "seat_swivel": 1.0}]),
 )
 
 

@@ -574,10 +574,15 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
 
 def load_checkpoint_for_sampling(directory: str | os.PathLike):
     """(model, num_points, description) of a diffusion checkpoint."""
-    from chairs_gen.train.checkpoint import load_checkpoint
+    from chairs_gen.train.checkpoint import CheckpointError, load_checkpoint
 
     model, config = load_checkpoint(directory, "diffusion")
-    return model, int(config["recipe"]["data"]["num_points"]), config
+    try:
+        num_points = int(config["recipe"]["data"]["num_points"])
+    except (KeyError, TypeError, ValueError):
+        raise CheckpointError(f"{directory}: its config.json names no recipe.data.num_points (the object points "
+                              "the model was trained on); not a checkpoint `chairs-gen train` wrote") from None
+    return model, num_points, config
 
 
 def load_prior(directory: str | os.PathLike):
@@ -593,7 +598,25 @@ def check_prior_body(prior_body: str, body: BodyModel) -> None:
     """The prior scores voxels of its own body: another body's are out of its distribution."""
     if prior_body != body.name:
         raise ChairsGenError(f"the prior was trained with the {prior_body} body but sampling uses "
-                             f"{body.name}; give a matching --prior or --no-filter")
+                             f"{body.name}; give a matching --prior, or --no-prior")
+
+
+def shipped_prior_for(body_name: str) -> Path | None:
+    """The shipped prior's folder where it is installed and scores `body_name`'s body (its voxels
+    are that body's); None otherwise, with a warning where it is installed for another body."""
+    from chairs_gen.body.load import model_name_of_spec
+    from chairs_gen.train.checkpoint import read_config
+
+    shipped = default_model_dir("prior")
+    if not (shipped / "config.json").exists():
+        return None
+    prior_body = model_name_of_spec(read_config(shipped)["model"].get("body"))
+    if prior_body != body_name:
+        warnings.warn(f"the shipped interaction prior scores the {prior_body} body, not {body_name}: no prior score, "
+                      "and the filter ranks by penetration and contact only (give a --prior of this body)",
+                      ChairsGenWarning)
+        return None
+    return shipped
 
 
 @dataclass
@@ -609,8 +632,9 @@ class SamplingModels:
 def load_sampling_models(checkpoint: str | os.PathLike | None = None, prior: str | os.PathLike | None = None,
                          body: str | None = None, use_prior: bool = True) -> SamplingModels:
     """The diffusion model (`checkpoint`, else the shipped one), the body it was trained with
-    (or the `body` spec: a warning when they differ) and, with `use_prior`, the prior (`prior`,
-    else the shipped one when installed), checked to be of the same body."""
+    (or the `body` spec: a warning when they differ) and, with `use_prior`, the prior: `prior`,
+    checked to be of the same body, else the shipped one where it scores that body
+    (`shipped_prior_for`)."""
     from chairs_gen.body.load import load_body_model, spec_of_model_name
 
     checkpoint = Path(checkpoint) if checkpoint else default_model_dir("diffusion")
@@ -625,8 +649,7 @@ def load_sampling_models(checkpoint: str | os.PathLike | None = None, prior: str
                       f"body's, so with {body_model.name} the shapes and pelvis offsets differ", ChairsGenWarning)
     models = SamplingModels(model, num_points, body_model, checkpoint)
     if use_prior:
-        shipped = default_model_dir("prior")
-        models.prior_dir = Path(prior) if prior else (shipped if (shipped / "config.json").exists() else None)
+        models.prior_dir = Path(prior) if prior else shipped_prior_for(body_model.name)
     if models.prior_dir is not None:
         models.prior, prior_body = load_prior(models.prior_dir)
         check_prior_body(prior_body, body_model)

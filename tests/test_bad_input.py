@@ -143,7 +143,26 @@ def test_bad_numbers_are_argument_errors(command, message, capsys):
 
     with pytest.raises(SystemExit) as exit_info:
         main(command)
-    assert exit_info.value.code == 2 and message in capsys.readouterr().err
+    error = capsys.readouterr().err
+    assert exit_info.value.code == 2 and message in error
+    assert len(error.strip().splitlines()) == 1, error  # not argparse's usage first
+
+
+@pytest.mark.parametrize("command, message", [
+    (["samplx"], "chairs-gen: error: argument COMMAND: invalid choice: 'samplx'"),
+    (["sample", "--object", "x", "--sampler", "euler"], "chairs-gen sample: error: argument --sampler: invalid choice"),
+    (["sample"], "chairs-gen sample: error: the following arguments are required: --object"),
+    (["data", "info"], "chairs-gen data info: error: the following arguments are required: dir"),
+    (["sample", "--object", "x", "--bogus"], "chairs-gen: error: unrecognized arguments: --bogus"),
+])
+def test_argument_errors_are_one_line(command, message, capsys):
+    from chairs_gen.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(command)
+    error = capsys.readouterr().err
+    assert exit_info.value.code == 2 and error.startswith(message), error
+    assert len(error.strip().splitlines()) == 1, error
 
 
 def test_sample_settings_refuse_what_the_cli_refuses():

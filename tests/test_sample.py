@@ -631,6 +631,10 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
     rrd = tmp_path / "data.rrd"
     result = run_cli("data", "view", str(data), "--split", "train", "--n", "3", "--rrd", str(rrd))
     assert result.returncode == 0 and rrd.stat().st_size > 10_000, result.stderr
+    # each ground-truth interaction's program is in the score table and on its body
+    rerun = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
+    printed = subprocess.run([rerun, "rrd", "print", "-vv", str(rrd)], capture_output=True, text=True).stdout
+    assert " - /score_table -" in printed and "component: interaction" in printed
     bad = run_cli("data", "view", str(data), "--object", "nope", "--rrd", str(rrd))
     assert bad.returncode == 2 and "no object 'nope'" in bad.stderr
 
@@ -687,3 +691,144 @@ def test_view_reads_the_object_as_the_samples_were_drawn(trained, tmp_path):
     bad = run_cli("view", str(tmp_path / "bad.npz"), "--rrd", str(tmp_path / "w.rrd"))
     assert bad.returncode == 2 and "object_loading metadata is not valid" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_a_checkpoint_without_its_recipe_is_a_one_line_error(trained, tmp_path):
+    import json
+    import shutil
+
+    data, checkpoint = trained
+    broken = tmp_path / "broken"
+    shutil.copytree(checkpoint, broken)
+    config = json.loads((broken / "config.json").read_text())
+    del config["recipe"]
+    (broken / "config.json").write_text(json.dumps(config))
+    result = run_cli("sample", "--object", f"{data}:office_chair_0_002", "--checkpoint", str(broken),
+                     "--out", str(tmp_path / "x.npz"))
+    assert result.returncode == 2 and "names no recipe.data.num_points" in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.npz").exists()
+
+
+def test_prior_choice_for_sample(trained, tmp_path):
+    """--no-filter with a --prior still scores every sample with it; --no-prior filters without one."""
+    data, checkpoint = trained
+    prior = ROOT / "chairs_gen" / "assets" / "models" / "prior"
+    common = ["sample", "--object", f"{data}:office_chair_0_002", "--checkpoint", str(checkpoint), "--n", "2",
+              "--quiet"]
+    scored = run_cli(*common, "--no-filter", "--prior", str(prior), "--out", str(tmp_path / "a.npz"))
+    assert scored.returncode == 0, scored.stderr
+    _, scores, metadata = load_samples(tmp_path / "a.npz")
+    assert metadata["prior"] == str(prior) and scores["prior_score"].shape == (2,)
+    assert np.all(np.isfinite(scores["prior_score"])) and np.all(scores["prior_score"] >= 0)
+    unscored = run_cli(*common, "--oversample", "2", "--no-prior", "--out", str(tmp_path / "b.npz"))
+    assert unscored.returncode == 0, unscored.stderr
+    _, scores, metadata = load_samples(tmp_path / "b.npz")
+    assert metadata["prior"] is None and "prior_score" not in scores
+    both = run_cli(*common, "--prior", str(prior), "--no-prior")
+    assert both.returncode == 2 and "not allowed with argument" in both.stderr
+
+
+def test_the_shipped_prior_is_left_out_for_another_body():
+    from chairs_gen.errors import ChairsGenWarning
+    from chairs_gen.sampling import default_model_dir, shipped_prior_for
+
+    assert shipped_prior_for("open") == default_model_dir("prior")
+    with pytest.warns(ChairsGenWarning, match="scores the open body, not smplx-neutral"):
+        assert shipped_prior_for("smplx-neutral") is None
+
+
+def test_evaluate_counts_the_draws_where_nothing_passed(trained):
+    """Impossible thresholds: every draw falls back to its best-ranked samples, which count (as a
+    user of `sample` gets them), and the result says in how many draws of which objects."""
+    from chairs_gen.eval.evaluate import evaluate
+
+    data, checkpoint = trained
+    result = evaluate(checkpoint, data, n=2, variants=["filtered"], states_per_object=1,
+                      filter_options={"max_penetration": 0.0, "max_body_penetration": 0.0, "max_contact": 0.0,
+                                      "oversample": 2, "max_rounds": 1, "selection": "best"})
+    filtered = result["variants"]["filtered"]
+    assert filtered["overall"]["samples"] == 2 * len(result["objects"])
+    touching = [o for o, scores in filtered["scores"].items()
+                if np.any((np.asarray(scores["penetration_depth"]) == 0) & (np.asarray(scores["contact_value"]) == 0))]
+    assert sorted(filtered["fallback_draws"]) == sorted(set(result["objects"]) - set(touching))
+    assert all(count == 1 for count in filtered["fallback_draws"].values())
+
+
+def test_summary_table_marks_the_best_and_apd_nearest_the_data():
+    from chairs_gen.eval.evaluate import summary_table
+
+    runs = {"wild": {"samples": 4, "apd_m": 0.9, "data_apd_m": 0.4, "coverage_m": 0.10, "data_coverage_m": 0.14},
+            "close": {"samples": 4, "apd_m": 0.38, "data_apd_m": 0.4, "coverage_m": 0.12, "data_coverage_m": 0.14}}
+    lines = summary_table(runs, "run", mark_best=True).splitlines()
+    assert lines[0] == "| run | samples | apd_m | data_apd_m | coverage_m | data_coverage_m |"
+    assert lines[2] == "| wild | 4 | 0.9 | 0.4 | **0.1** | 0.14 |"  # lower coverage is better
+    assert lines[3] == "| close | 4 | **0.38** | 0.4 | 0.12 | 0.14 |"  # the spread nearest the data's
+    plain = summary_table({"a": {"samples": 1, "plausible_rate": 0.5}, "b": {"samples": 2}}, "object")
+    assert "**" not in plain and plain.splitlines()[3] == "| b | 2 | - |"
+
+
+def test_compare_refuses_a_run_name_twice_and_a_bad_run_before_evaluating(trained, tmp_path, monkeypatch, capsys):
+    from chairs_gen import cli
+    from chairs_gen.eval import evaluate as evaluation
+
+    data, checkpoint = trained
+    twice = run_cli("compare", "--run", f"a={checkpoint}", f"a={checkpoint}", "--data", str(data),
+                    "--out", str(tmp_path / "r1"))
+    assert twice.returncode == 2 and "the name 'a' is given twice" in twice.stderr
+
+    def evaluated(*args, **kwargs):
+        raise AssertionError("run a was evaluated before run b's checkpoint was read")
+
+    monkeypatch.setattr(evaluation, "evaluate", evaluated)
+    assert cli.main(["compare", "--run", f"a={checkpoint}", f"b={tmp_path}", "--data", str(data), "--no-prior",
+                     "--out", str(tmp_path / "r2"), "--quiet"]) == 2
+    assert "not a checkpoint" in capsys.readouterr().err
+    monkeypatch.undo()
+    none = run_cli("compare", "--run", f"a={checkpoint}", "--data", str(data), "--variant", "--out",
+                   str(tmp_path / "r3"))
+    assert none.returncode == 2 and "no variant to evaluate" in none.stderr
+    assert not any((tmp_path / name).exists() for name in ("r1", "r2", "r3"))
+
+
+def test_recording_holds_the_point_cloud_hidden_until_toggled(open_body, ottoman, tmp_path):
+    """The object's surface points at each cell, coloured by category: logged under one entity that
+    the blueprint hides (the viewer's eye icon shows it; hiding a parent hides its children)."""
+    from chairs_gen.viz.samples import POINT_CLOUD, write_samples_recording
+
+    params = sitting_params(open_body, ottoman, batch=3)
+    rrd = tmp_path / "s.rrd"
+    write_samples_recording(rrd, ottoman, ottoman.default_state, open_body, params, None)
+    rerun = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
+    assert subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True).returncode == 0
+    printed = subprocess.run([rerun, "rrd", "print", "-vv", str(rrd)], capture_output=True, text=True).stdout
+    chunk = printed.split(f"- /{POINT_CLOUD}/samples -")[1].split("Chunk(")[0]
+    assert "Points3D:positions" in chunk
+    assert f"ViewContents/overrides/{POINT_CLOUD}/visualizers" in printed and "EntityBehavior:visible" in printed
+
+
+def test_a_body_sunk_into_the_object_is_not_coloured_plausible():
+    from chairs_gen.viz.samples import BOTH_OVER, ONE_OVER, PLAUSIBLE, plausibility_colors
+
+    scores = {"penetration_depth": np.array([0.0, 0.0, 0.05]), "contact_value": np.array([0.0, 0.0, 0.05]),
+              "body_penetration_max": np.array([0.005, 0.06, 0.0])}
+    assert plausibility_colors(scores, 3) == [PLAUSIBLE, ONE_OVER, BOTH_OVER]
+
+
+def test_spawn_starts_the_environments_viewer_or_says_why_not(monkeypatch, capsys, tmp_path):
+    import subprocess as subprocess_module
+    import sys
+
+    from chairs_gen import cli
+
+    started = []
+    monkeypatch.setattr(subprocess_module, "Popen", lambda command: started.append(command))
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    cli._announce_recording(tmp_path / "s.rrd", spawn=True)
+    assert started == [] and "the viewer cannot start here (no display" in capsys.readouterr().out
+    monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.setenv("PATH", "")  # not on PATH: the one beside this Python (the unactivated venv's)
+    cli._announce_recording(tmp_path / "s.rrd", spawn=True)
+    assert started == [[str(Path(sys.executable).with_name("rerun")), str(tmp_path / "s.rrd")]]
+    assert "opened the viewer" in capsys.readouterr().out

@@ -86,6 +86,8 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     if {"guidance", "filter"} & (set(filter_options) | set(sampling_options)):
         raise ChairsGenError("guidance and filter are what the variants set; choose them with `variants`")
 
+    if not variants:
+        raise ChairsGenError(f"no variant to evaluate; choose one or more of {', '.join(VARIANTS)}")
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
         raise ChairsGenError(f"unknown variant(s) {', '.join(unknown)}; choose from {', '.join(VARIANTS)}")
@@ -102,6 +104,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     truth = ground_truth_by_object(dataset, body)
     chosen = sorted(truth) if objects is None else [o for o in objects if o in truth]
     result = {"checkpoint": str(checkpoint), "data": str(data), "split": split, "n": n, "seed": seed, "body": body_spec,
+              "prior": None if prior is None else str(prior),
               "sampling": dataclasses.asdict(model.sampling),  # the model's own steps and guidance onset
               "sampled_at": _sampled_at(model, sampling_options),
               # the interaction is left open: drawn per sample from the model's head, or dropped without one
@@ -111,7 +114,7 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
               "variants": {}}
     samples_kept = {}
     for variant in variants:
-        rows, all_scores = {}, {}
+        rows, all_scores, fallbacks = {}, {}, {}
         for object_id in chosen:
             obj = dataset.object(object_id)
             gt = truth[object_id]
@@ -125,25 +128,24 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
                     progress(f"{variant}: {object_id}")
                 samples = sample_interactions(model, body, obj, gt["states"][pick], settings, num_points=num_points,
                                               prior=prior_model)
-                if samples.report.get("fallback"):  # nothing passed: the filter kept none
-                    continue
+                if samples.report.get("fallback"):
+                    # nothing passed: the filter kept the best-ranked anyway, as `sample` gives them to its
+                    # user, so they count (dropping them would flatter the plausible rate and precision)
+                    fallbacks[object_id] = fallbacks.get(object_id, 0) + 1
                 with torch.no_grad():
                     joints.append(body(samples.params).joints)
                 scores.append(samples.scores)
                 params.append((gt["states"][pick], samples.params))
-            if not scores:  # the filter dropped every candidate of this object
-                rows[object_id] = {"samples": 0}
-                all_scores[object_id] = {}
-                continue
             merged = {k: np.concatenate([s[k] for s in scores]) for k in scores[0]}
             rows[object_id] = summarise(merged, torch.cat(joints), gt["joints"])
             all_scores[object_id] = {k: v.tolist() for k, v in merged.items()}
             samples_kept[(variant, object_id)] = params
-        filled = [r for r in rows.values() if r["samples"]]
-        overall = weighted_mean(filled) if filled else {"samples": 0}
-        result["variants"][variant] = {"overall": overall, "objects": rows, "scores": all_scores}
+        overall = weighted_mean(list(rows.values()))
+        # draws (object, state) where no candidate passed the filter, per object
+        result["variants"][variant] = {"overall": overall, "objects": rows, "scores": all_scores,
+                                       "fallback_draws": fallbacks}
         # the paper's question is about articulated objects: their own summary, where the split has any
-        moving = [rows[o] for o in result["articulated_objects"] if rows[o]["samples"]]
+        moving = [rows[o] for o in result["articulated_objects"]]
         if moving:
             result["variants"][variant]["articulated"] = weighted_mean(moving)
     if keep_samples:
@@ -151,20 +153,46 @@ def evaluate(checkpoint: str | os.PathLike, data: str | os.PathLike, *, split: s
     return result
 
 
+# the data's own values, shown beside the metric they are the reference of
+DATA_REFERENCE = {"apd_m": "data_apd_m", "coverage_m": "data_coverage_m"}
+
+
+def summary_table(summaries: dict[str, dict], first_column: str, mark_best: bool = False) -> str:
+    """A markdown table, one row per summary (a run's or an object's metrics), the metrics of
+    HIGHER_IS_BETTER as columns, each followed by its data reference where the summaries have one.
+    `mark_best`: each metric's best value in bold; APD is best nearest the data's own (a spread
+    above the data's is noise, not diversity)."""
+    metrics = [m for m in HIGHER_IS_BETTER if any(m in s for s in summaries.values())]
+    columns = ["samples"]
+    for m in metrics:
+        columns.append(m)
+        if any(DATA_REFERENCE.get(m) in s for s in summaries.values()):
+            columns.append(DATA_REFERENCE[m])
+
+    def badness(m: str, s: dict) -> float:
+        if m == "apd_m" and "data_apd_m" in s:
+            return abs(s[m] - s["data_apd_m"])
+        return -s[m] if HIGHER_IS_BETTER[m] else s[m]
+
+    best = {m: min(badness(m, s) for s in summaries.values() if m in s) for m in metrics}
+    lines = [f"| {first_column} | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    for name, summary in summaries.items():
+        cells = []
+        for c in columns:
+            if c not in summary:
+                cells.append("-")
+            elif mark_best and c in best and len(summaries) > 1 and badness(c, summary) == best[c]:
+                cells.append(f"**{summary[c]:.4g}**")
+            else:
+                cells.append(f"{summary[c]:.4g}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _table(runs: dict[str, dict], variant: str, summary: str = "overall") -> str:
     """One row per run of the variant's `summary` ("overall" or "articulated"), best values in bold."""
     summaries = {name: r["variants"][variant].get(summary, {"samples": 0}) for name, r in runs.items()}
-    metrics = [m for m in HIGHER_IS_BETTER if any(m in s for s in summaries.values())]
-    lines = ["| run | " + " | ".join(metrics) + " |", "|---" * (len(metrics) + 1) + "|"]
-    best = {}
-    for m in metrics:
-        values = [s[m] for s in summaries.values() if m in s]
-        best[m] = max(values) if HIGHER_IS_BETTER[m] else min(values)
-    for name, overall in summaries.items():
-        cells = [("-" if m not in overall else f"**{overall[m]:.4g}**" if overall[m] == best[m] and len(runs) > 1
-                  else f"{overall[m]:.4g}") for m in metrics]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return summary_table(summaries, "run", mark_best=True)
 
 
 def _plots(runs: dict[str, dict], variant: str, out: Path) -> list[str]:
@@ -177,7 +205,8 @@ def _plots(runs: dict[str, dict], variant: str, out: Path) -> list[str]:
     metrics = ["plausible_rate", "penetration_depth_mm", "contact_value_mm", "apd_m", "coverage_m", "precision_m"]
     fig, axes = plt.subplots(1, len(metrics), figsize=(3 * len(metrics), 3))
     for ax, m in zip(axes, metrics):
-        ax.bar(list(runs), [r["variants"][variant]["overall"].get(m, 0.0) for r in runs.values()],
+        # a metric a run lacks (no prior score, say) is no bar, not a bar at 0 that reads as the best
+        ax.bar(list(runs), [r["variants"][variant]["overall"].get(m, np.nan) for r in runs.values()],
                color=["#4c8bf5", "#f5a04c", "#5cb85c", "#d9534f"][: len(runs)])
         ax.set_title(m, fontsize=9)
         ax.tick_params(axis="x", labelrotation=30, labelsize=8)
@@ -221,7 +250,11 @@ def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLik
     that every run is sampled, and every filter ranks and keeps its candidates, the same way)."""
     from chairs_gen.files import atomic_directory, write_text
 
+    from chairs_gen.sampling import load_checkpoint_for_sampling
+
     out = Path(out)
+    for checkpoint in runs.values():  # every run's checkpoint loads before the first is evaluated (minutes)
+        load_checkpoint_for_sampling(checkpoint)
     results = {}
     for name, checkpoint in runs.items():
         results[name] = evaluate(checkpoint, data, split=split, n=n, variants=variants, seed=seed, progress=progress,
