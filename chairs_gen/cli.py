@@ -256,6 +256,22 @@ def _warn_unused_filter_options(args, without: str) -> None:
                       ChairsGenWarning)
 
 
+def _warn_unused_sampler_options(args) -> None:
+    """`sample`'s sampler options that the other options leave without effect."""
+    from chairs_gen.sampling import SampleSettings
+
+    defaults = SampleSettings()
+    if args.sampler == "ddpm" and args.steps is not None:
+        warnings.warn("--steps has no effect with --sampler ddpm (it runs every step of the model's schedule)",
+                      ChairsGenWarning)
+    given = [flag for flag, changed in (("--guidance-scale", args.guidance_scale != defaults.guidance_scale),
+                                        ("--guidance-min-alpha-cumprod", args.guidance_min_alpha_cumprod is not None))
+             if changed]
+    if given and not args.guidance:
+        warnings.warn(f"{', '.join(given)} {'has' if len(given) == 1 else 'have'} no effect without --guidance",
+                      ChairsGenWarning)
+
+
 def _warn_filter_options_without_filtered_variant(args) -> None:
     if not any("filtered" in variant for variant in args.variant):
         _warn_unused_filter_options(args, "without a filtered --variant")
@@ -269,6 +285,7 @@ def cmd_sample(args) -> int:
                       ChairsGenWarning)
     if not args.filter:
         _warn_unused_filter_options(args, "with --no-filter")
+    _warn_unused_sampler_options(args)
     obj, state = _load_sample_object(args)
     # without the filter, a prior is loaded only to score the samples where one is given
     use_prior = not args.no_prior and (args.filter or args.prior is not None)

@@ -277,3 +277,18 @@ def test_urdf_of_many_open_mesh_files_warns_once(tmp_path):
     assert result.returncode == 0, result.stderr
     warnings = [line for line in result.stderr.splitlines() if "not watertight" in line]
     assert len(warnings) == 1 and "link link_0 is not watertight" in warnings[0], result.stderr
+
+
+@pytest.mark.parametrize("options, warning", [
+    (["--sampler", "ddpm", "--steps", "5"], "--steps has no effect with --sampler ddpm"),
+    (["--guidance-scale", "10"], "--guidance-scale has no effect without --guidance"),
+    (["--guidance-scale", "10", "--guidance-min-alpha-cumprod", "0.5"],
+     "--guidance-scale, --guidance-min-alpha-cumprod have no effect without --guidance"),
+])
+def test_sampler_options_left_without_effect_are_named(tmp_path, options, warning):
+    result = run_cli("sample", "--object", str(tmp_path / "nope.urdf"), *options)
+    assert warning in result.stderr and "no such file" in result.stderr.splitlines()[-1]
+    # where they do act: DDIM's steps, guidance's options with --guidance
+    acting = ["--steps", "5"] if "--steps" in options else ["--guidance", *options]
+    quiet = run_cli("sample", "--object", str(tmp_path / "nope.urdf"), *acting)
+    assert "no effect" not in quiet.stderr and "no such file" in quiet.stderr

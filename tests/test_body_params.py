@@ -131,3 +131,24 @@ def test_with_rows_replaces_the_masked_bodies_in_order():
         torch.testing.assert_close(getattr(mixed, name)[[0, 2]], getattr(params, name)[[0, 2]])
         torch.testing.assert_close(getattr(mixed, name)[[1, 3]], getattr(other, name))
     assert torch.equal(params.with_rows(torch.zeros(4, dtype=torch.bool), other[:0]).transl, params.transl)
+
+
+def test_a_saved_batch_poses_in_the_smplx_package_as_is(tmp_path):
+    """`smplx.create(...)(**file)`: the package's model is built for one body and needs every key
+    (the face's too) per body to pose a batch; the saved file has them, neutral."""
+    import smplx
+
+    from conftest import write_fake_smplx
+
+    write_fake_smplx(tmp_path / "models" / "smplx" / "SMPLX_NEUTRAL.npz")
+    p = random_params()
+    p.save(tmp_path / "p.npz")
+    with np.load(tmp_path / "p.npz") as data:
+        arrays = {k: torch.as_tensor(data[k]) for k in data.files}
+    assert all(not arrays[k].any() for k in ("jaw_pose", "leye_pose", "reye_pose", "expression"))
+    model = smplx.create(str(tmp_path / "models"), model_type="smplx", gender="neutral", use_pca=False, ext="npz",
+                         num_betas=10, flat_hand_mean=True)
+    out = model(**arrays)
+    assert out.vertices.shape == (4, 10475, 3) and out.joints.shape[0] == 4
+    q = BodyParams.load(tmp_path / "p.npz")  # the face's keys are read and left out
+    torch.testing.assert_close(q.body_pose, p.body_pose, atol=1e-5, rtol=0)

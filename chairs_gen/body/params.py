@@ -22,6 +22,7 @@ from chairs_gen.errors import ChairsGenError
 from chairs_gen.files import load_npz, save_npz
 
 NUM_BETAS = 10
+NUM_EXPRESSION = 10  # SMPL-X's default expression coefficients, written as zeros
 # keys other tools write beside the parameters; read and ignored
 IGNORED_KEYS = {"jaw_pose", "leye_pose", "reye_pose", "expression", "gender", "mocap_frame_rate",
                 "mocap_framerate", "mocap_time_length", "surface_model_type", "num_betas", "pose_jaw",
@@ -167,8 +168,14 @@ class BodyParams:
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | os.PathLike, **extra: np.ndarray) -> None:
-        """Write an `.npz` with the standard SMPL-X keys (plus `extra` arrays), atomically."""
-        save_npz(path, **self.axis_angle(), **extra)
+        """Write an `.npz` with the standard SMPL-X keys (plus `extra` arrays), atomically. The face's
+        keys are written too, neutral (the product carries jaw and eyes as identity, no expression):
+        the `smplx` package's model, built for one body, needs them per body to pose a batch."""
+        count = self.batch_size
+        face = {"jaw_pose": np.zeros((count, 3), np.float32), "leye_pose": np.zeros((count, 3), np.float32),
+                "reye_pose": np.zeros((count, 3), np.float32),
+                "expression": np.zeros((count, NUM_EXPRESSION), np.float32)}
+        save_npz(path, **self.axis_angle(), **face, **extra)
 
     @staticmethod
     def load(path: str | os.PathLike, extra_keys: set[str] = frozenset()) -> "BodyParams":
