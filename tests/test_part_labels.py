@@ -253,3 +253,38 @@ def test_procedural_objects_fronts_are_found_from_their_backs():
                 np.testing.assert_allclose(front, [1.0, 0.0, 0.0], err_msg=f"{family} {seed}")
             else:
                 assert front is None, f"{family} {seed}"
+
+
+@pytest.mark.parametrize("family", ["armchair", "lounge_chair", "recliner", "sofa", "office_chair", "dining_chair"])
+def test_a_meshs_origin_goes_under_its_seat(tmp_path, family):
+    """The generator puts the origin under the seat's centre (the canonical frame's rule); a mesh of
+    its object, moved anywhere, loads back onto it, not onto the centre of its footprint, which the
+    back and the arms pull 1-5 cm off it."""
+    obj = generate_object(family, seed=0)
+    mesh = obj.posed_mesh()
+    mesh.apply_translation([0.7, -0.4, 0.0])
+    mesh.export(tmp_path / "chair.obj")
+    loaded = load_mesh_object(tmp_path / "chair.obj")
+    np.testing.assert_allclose(loaded.bounds(), obj.bounds(), atol=2e-3)
+
+
+def test_a_urdf_naming_no_seat_moves_its_origin_under_the_seat(tmp_path):
+    """A chair written as one `base_link` with its root 40 cm behind and beside the seat loads with
+    the origin under the seat, as a mesh; a URDF that names its seat keeps its own frame."""
+    obj = generate_object("armchair", seed=0)
+    mesh = obj.posed_mesh()
+    mesh.apply_translation([0.4, 0.4, 0.0])
+    mesh.export(tmp_path / "chair.obj")
+    (tmp_path / "chair.urdf").write_text('<robot name="chair"><link name="base_link"><visual><geometry>'
+                                         '<mesh filename="chair.obj"/></geometry></visual></link></robot>')
+    np.testing.assert_allclose(load_object(tmp_path / "chair.urdf").bounds(), obj.bounds(), atol=2e-3)
+    (tmp_path / "seat.urdf").write_text('<robot name="chair"><link name="seat"><visual><geometry>'
+                                        '<mesh filename="chair.obj"/></geometry></visual></link></robot>')
+    named = load_object(tmp_path / "seat.urdf")
+    np.testing.assert_allclose(named.bounds()[:, :2], obj.bounds()[:, :2] + 0.4, atol=1e-6)
+
+
+def test_a_mesh_with_nothing_to_sit_on_is_centred_on_its_footprint(tmp_path):
+    trimesh.creation.box(extents=(0.3, 0.2, 0.1)).apply_translation([2.0, 1.0, 0.05]).export(tmp_path / "brick.obj")
+    low, high = load_mesh_object(tmp_path / "brick.obj").bounds()
+    np.testing.assert_allclose(low[:2] + high[:2], [0, 0], atol=1e-6)

@@ -13,7 +13,7 @@ import trimesh
 from chairs_gen.errors import ObjectLoadError
 from chairs_gen.objects.articulated import ArticulatedObject, Part
 from chairs_gen.objects.checks import check_mesh, check_units
-from chairs_gen.objects.part_labels import labelled_parts, posed_faces, seat_front
+from chairs_gen.objects.part_labels import labelled_parts, posed_faces, seat_front, seat_surface
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
 AXES = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1), "-x": (-1, 0, 0), "-y": (0, -1, 0), "-z": (0, 0, -1)}
@@ -68,9 +68,22 @@ def facing_turn(meshes: list[trimesh.Trimesh], world_t_part: np.ndarray, to_cano
     return turn
 
 
+def seat_centring(meshes: list[trimesh.Trimesh], world_t_part: np.ndarray) -> np.ndarray:
+    """The translation (4x4, in x and y) that puts the canonical origin under the centre of the
+    seat's footprint (`part_labels.seat_surface`), where every training object has it; the
+    identity where no seat is found. Arguments as `facing_turn`'s."""
+    shift = np.eye(4)
+    seat = seat_surface(*posed_faces(meshes, world_t_part))
+    if seat is not None:
+        (x0, x1), (y0, y1) = seat[2], seat[3]
+        shift[:2, 3] = [-(x0 + x1) / 2, -(y0 + y1) / 2]
+    return shift
+
+
 def load_mesh_object(path: str | os.PathLike, *, up_axis: str | None = None, front_axis: str | None = None,
                      scale: float = 1.0, part_labels: bool = True) -> ArticulatedObject:
-    """One rigid part `other`, rotated to Z up / +X front, scaled, centred and put on the floor.
+    """One rigid part `other`, rotated to Z up / +X front, scaled, put on the floor with the
+    origin under the seat's centre (`seat_centring`; no seat: the footprint's centre).
     `up_axis`: None is z, or y for glTF (`GLTF_AXES`, its convention). `front_axis`: an axis,
     "auto" (found from the back, `facing_turn`) or None (x, z for glTF; with a warning where the
     back says otherwise).
@@ -96,6 +109,10 @@ def load_mesh_object(path: str | os.PathLike, *, up_axis: str | None = None, fro
     mesh.apply_translation([-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]])
     # a quarter turn about the centre of the footprint keeps it centred
     mesh.apply_transform(facing_turn([mesh], np.eye(4)[None], to_canonical, front_axis, str(path)))
+    # the model places bodies relative to the origin, which its training objects all have under the
+    # seat: the footprint's centre is 3-5 cm off it for an armchair or a lounge chair, and its
+    # candidates passed and covered worse (docs/results.md, 2026-12-25 11:23)
+    mesh.apply_transform(seat_centring([mesh], np.eye(4)[None]))
     name = path.stem
     parts = [Part(name, "other", mesh)]
     if part_labels:

@@ -24,7 +24,7 @@ from chairs_gen.errors import ObjectLoadError
 from chairs_gen.objects.articulated import ArticulatedObject, Joint, Part
 from chairs_gen.objects.categories import category_from_link_name
 from chairs_gen.objects.checks import check_mesh, check_units, warn_not_watertight
-from chairs_gen.objects.mesh import axes_rotation, facing_turn
+from chairs_gen.objects.mesh import axes_rotation, facing_turn, seat_centring
 from chairs_gen.objects.part_labels import labelled_parts
 
 SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic", "fixed")
@@ -129,7 +129,8 @@ def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None
     `part_labels`: where no link is a seat (by its `semantics.txt` label or its name), the faces of
     the links that are `other` or `chair_base` (`UNSPECIFIC`) get categories guessed from the
     object's geometry at its default state (`part_labels.labelled_parts`), as a plain mesh's; the
-    other links keep theirs. False: every link keeps its name's category."""
+    other links keep theirs, and the root moves in x and y to put the origin under the seat's centre
+    (`mesh.seat_centring`). False: every link keeps its name's category."""
     path = Path(path)
     if not path.is_file():
         raise ObjectLoadError(f"{path}: no such file")
@@ -201,7 +202,11 @@ def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None
         parts, joints = turned_root(parts, joints, root, turn)
         obj, world_t_part = build(parts, joints)
     if part_labels and not any(p.category == "chair_seat" for p in parts):
-        obj, _ = build(labelled_parts(parts, world_t_part, relabel=[p.category in UNSPECIFIC for p in parts]), joints)
+        parts = labelled_parts(parts, world_t_part, relabel=[p.category in UNSPECIFIC for p in parts])
+        # a URDF that names no seat comes from elsewhere, its root anywhere: the origin goes under
+        # the seat as a mesh's (a URDF that names one, a dataset's included, keeps its frame)
+        parts, joints = turned_root(parts, joints, root, seat_centring([p.mesh for p in parts], world_t_part))
+        obj, _ = build(parts, joints)
     return obj
 
 
