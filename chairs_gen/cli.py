@@ -306,6 +306,8 @@ def cmd_sample(args) -> int:
     samples = sample_interactions(model, body, obj, state, settings, num_points=num_points, prior=prior, progress=say)
     samples.metadata = {"object": obj.name, "object_source": obj.source,
                         "object_loading": _loading(args),
+                        # the inverse takes the bodies into the file's own frame (its root link's, for a URDF)
+                        "canonical_from_source": obj.canonical_from_source(state).tolist(),
                         "state": obj.state_dict(state),
                         "checkpoint": str(models.checkpoint), "prior": str(models.prior_dir) if prior else None,
                         "body": body.name, "settings": settings_metadata(settings)}

@@ -170,3 +170,32 @@ def test_a_partnet_mobility_folder_loads_its_mobility_urdf(tmp_path):
     (folder / "other.urdf").write_text((folder / "mobility_vhacd.urdf").read_text())
     with pytest.raises(ObjectLoadError, match="found 2: mobility_vhacd.urdf, other.urdf; give one"):
         load_object(folder)
+
+
+def test_canonical_from_source_maps_the_file_onto_the_loaded_object(tmp_path):
+    """A chair in millimetres, Y up, facing +Z, off its origin: `canonical_from_source` takes the
+    file's own vertices onto the canonical chair they were written from, its origin under the seat
+    (the generator's), so its inverse takes the bodies back into the file's frame."""
+    from chairs_gen.objects.procedural import generate_object
+
+    canonical = generate_object("armchair", 0).posed_mesh()
+    in_file = canonical.vertices @ TO_GLTF[:3, :3].T * 1000.0 + [1000.0, 2000.0, 3000.0]
+    trimesh.Trimesh(in_file, canonical.faces, process=False).export(tmp_path / "chair.ply")
+    obj = load_object(tmp_path / "chair.ply", up_axis="y", front_axis="z", scale=0.001)
+    to_canonical = obj.canonical_from_source()
+    mapped = in_file @ to_canonical[:3, :3].T + to_canonical[:3, 3]
+    np.testing.assert_allclose(mapped, canonical.vertices, atol=1e-6)
+    np.testing.assert_allclose(obj.info()["canonical_from_source"], to_canonical, atol=1e-8)
+
+
+def test_canonical_from_source_of_a_urdf_follows_its_root(tmp_path):
+    """A Y-up URDF: the map takes its root link's (the seat's) own coordinates onto the seat as
+    posed, at every state."""
+    y_up = load_object(chair_urdf(tmp_path / "y_up", lambda v: v[[1, 2, 0]]), up_axis="y", front_axis="z")
+    seat_in_file = trimesh.creation.box(extents=[0.5, 0.05, 0.5]).vertices  # x_file left, y_file up, z_file front
+    for recline in (0.0, 0.4):
+        state = y_up.state({"recline": recline})
+        to_canonical = y_up.canonical_from_source(state)
+        posed_seat = y_up.posed_meshes(state)[y_up.part_names.index("seat")].vertices
+        mapped = seat_in_file @ to_canonical[:3, :3].T + to_canonical[:3, 3]
+        assert cKDTree(posed_seat).query(mapped)[0].max() < 1e-6

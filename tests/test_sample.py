@@ -719,6 +719,11 @@ def test_prior_choice_for_sample(trained, tmp_path):
     assert scored.returncode == 0, scored.stderr
     _, scores, metadata = load_samples(tmp_path / "a.npz")
     assert metadata["prior"] == str(prior) and scores["prior_score"].shape == (2,)
+    from chairs_gen.data.prepared import PreparedDataset
+
+    # the map from the object's file (its root link) into the bodies' frame, at the sampled state
+    chair = PreparedDataset(data, "train", num_points=64).object("office_chair_0_002")
+    np.testing.assert_allclose(metadata["canonical_from_source"], chair.canonical_from_source(), atol=1e-6)
     assert np.all(np.isfinite(scores["prior_score"])) and np.all(scores["prior_score"] >= 0)
     unscored = run_cli(*common, "--oversample", "2", "--no-prior", "--out", str(tmp_path / "b.npz"))
     assert unscored.returncode == 0, unscored.stderr

@@ -141,6 +141,9 @@ class ArticulatedObject:
         family: str | None = None,
         metadata: dict | None = None,
         source: str | None = None,
+        # the root link's frame from the source file's coordinates (a mesh's; a URDF root link's): the
+        # loader's axes turn, scale and shift (4x4, a similarity); None: the same
+        root_from_source: np.ndarray | None = None,
         sdf_voxel_size: float = DEFAULT_VOXEL_SIZE,
         dtype: torch.dtype = torch.float32,
         device: str | torch.device = "cpu",
@@ -152,6 +155,7 @@ class ArticulatedObject:
         self.family = family
         self.metadata = dict(metadata or {})
         self.source = source
+        self.root_from_source = np.eye(4) if root_from_source is None else np.asarray(root_from_source, np.float64)
         self.sdf_voxel_size = sdf_voxel_size
         self.dtype = dtype
         self.device = torch.device(device)
@@ -241,6 +245,14 @@ class ArticulatedObject:
         frames = self._fk(self.as_states(states))
         placement = self.root_placement(frames[self._frame_index[self.ground_link]])
         return placement[:, None] @ frames[self._part_frames].transpose(0, 1)
+
+    def canonical_from_source(self, state=None) -> np.ndarray:
+        """(4, 4): the source file's coordinates (a mesh's; a URDF root link's) to the canonical frame
+        at `state` (default: the default state). Its inverse takes bodies into the file's frame."""
+        states = self.default_state[None] if state is None else self.as_states(state)[:1]
+        frames = self._fk(states)
+        world_t_root = self.root_placement(frames[self._frame_index[self.ground_link]])[0]
+        return world_t_root.detach().cpu().double().numpy() @ self.root_from_source
 
     def as_states(self, states) -> torch.Tensor:
         """(B, J) state tensor from a (J,) or (B, J) tensor/array (no clamping)."""
@@ -471,6 +483,7 @@ class ArticulatedObject:
             "name": self.name,
             "family": self.family,
             "source": self.source,
+            "canonical_from_source": [[round(float(v), 9) for v in row] for row in self.canonical_from_source(state)],
             "parts": [
                 {"name": p.name, "category": p.category, "vertices": len(p.mesh.vertices),
                  "faces": len(p.mesh.faces), "watertight": p.watertight, **_label_shares(p)}

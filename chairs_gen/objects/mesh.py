@@ -102,19 +102,23 @@ def load_mesh_object(path: str | os.PathLike, *, up_axis: str | None = None, fro
     check_mesh(mesh, str(path))
     default_up, default_front = GLTF_AXES if path.suffix.lower() in GLTF_SUFFIXES else ("z", "x")
     to_canonical = axes_rotation(up_axis or default_up, front_axis, default_front)
-    mesh.apply_transform(to_canonical)
-    mesh.apply_scale(scale)
+    placed = np.diag([scale, scale, scale, 1.0]) @ to_canonical
+    mesh.apply_transform(placed)
     check_units(mesh.bounds, str(path))
     low, high = mesh.bounds
-    mesh.apply_translation([-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]])
+    on_floor = np.eye(4)
+    on_floor[:3, 3] = [-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]]
+    mesh.apply_transform(on_floor)
     # a quarter turn about the centre of the footprint keeps it centred
-    mesh.apply_transform(facing_turn([mesh], np.eye(4)[None], to_canonical, front_axis, str(path)))
+    turn = facing_turn([mesh], np.eye(4)[None], to_canonical, front_axis, str(path))
+    mesh.apply_transform(turn)
     # the model places bodies relative to the origin, which its training objects all have under the
     # seat: the footprint's centre is 3-5 cm off it for an armchair or a lounge chair, and its
     # candidates passed and covered worse (docs/results.md, 2026-12-25 11:23)
-    mesh.apply_transform(seat_centring([mesh], np.eye(4)[None]))
+    centring = seat_centring([mesh], np.eye(4)[None])
+    mesh.apply_transform(centring)
     name = path.stem
     parts = [Part(name, "other", mesh)]
     if part_labels:
         parts = labelled_parts(parts, np.eye(4)[None])
-    return ArticulatedObject(name, [name], parts, [], source=str(path))
+    return ArticulatedObject(name, [name], parts, [], source=str(path), root_from_source=centring @ turn @ on_floor @ placed)

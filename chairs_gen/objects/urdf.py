@@ -188,24 +188,31 @@ def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None
         several = len(open_links) > 1
         warn_not_watertight(f"{path}: link{'s' if several else ''} {shown} {'are' if several else 'is'}")
 
+    root_from_source = np.diag([scale, scale, scale, 1.0])  # each turn of the root below is composed onto it
+
     def build(parts, joints):
         obj = ArticulatedObject(name or robot.name or path.stem, [l.name for l in robot.links], parts, joints,
-                                family=family, metadata=metadata, source=str(path), ground_link=ground_link)
+                                family=family, metadata=metadata, source=str(path), ground_link=ground_link,
+                                root_from_source=root_from_source)
         return obj, obj.part_transforms(obj.default_state[None])[0].detach().cpu().double().numpy()
 
     to_canonical = axes_rotation(up_axis or "z", front_axis)
     parts, joints = turned_root(parts, joints, root, to_canonical)
+    root_from_source = to_canonical @ root_from_source
     obj, world_t_part = build(parts, joints)
     check_units(obj.bounds(), str(path))
     turn = facing_turn([p.mesh for p in parts], world_t_part, to_canonical, front_axis, str(path))
     if not np.array_equal(turn, np.eye(4)):
         parts, joints = turned_root(parts, joints, root, turn)
+        root_from_source = turn @ root_from_source
         obj, world_t_part = build(parts, joints)
     if part_labels and not any(p.category == "chair_seat" for p in parts):
         parts = labelled_parts(parts, world_t_part, relabel=[p.category in UNSPECIFIC for p in parts])
         # a URDF that names no seat comes from elsewhere, its root anywhere: the origin goes under
         # the seat as a mesh's (a URDF that names one, a dataset's included, keeps its frame)
-        parts, joints = turned_root(parts, joints, root, seat_centring([p.mesh for p in parts], world_t_part))
+        centring = seat_centring([p.mesh for p in parts], world_t_part)
+        parts, joints = turned_root(parts, joints, root, centring)
+        root_from_source = centring @ root_from_source
         obj, _ = build(parts, joints)
     return obj
 
