@@ -13,7 +13,8 @@ for recipe in diffusion diffusion_scenediffuser; do
   chairs-gen train diffusion --config "training/$recipe.toml" --data "$data" --out "$out/$recipe" \
     --set train.steps="$steps" train.validate=false
 done
-python benchmarks/prior_ablation.py --data "$data" --out "$out/prior"
+# the Python chairs-gen runs with (its environment's, activated or not)
+"$(dirname "$(command -v chairs-gen)")/python" benchmarks/prior_ablation.py --data "$data" --out "$out/prior"
 chairs-gen compare --run per-joint="$out/diffusion/checkpoint" scenediffuser="$out/diffusion_scenediffuser/checkpoint" \
   --data "$data" --split test --n 16 --variant plain guided filtered guided+filtered --out "$out/report"
 echo "report: $out/report/report.md; prior: $out/prior/ablation.json"

@@ -246,6 +246,11 @@ class ArticulatedObject:
         placement = self.root_placement(frames[self._frame_index[self.ground_link]])
         return placement[:, None] @ frames[self._part_frames].transpose(0, 1)
 
+    @property
+    def rest_placement(self) -> np.ndarray:
+        """world_T_root (4, 4) at the default state."""
+        return self._root_placement.detach().cpu().double().numpy()
+
     def canonical_from_source(self, state=None) -> np.ndarray:
         """(4, 4): the source file's coordinates (a mesh's; a URDF root link's) to the canonical frame
         at `state` (default: the default state). Its inverse takes bodies into the file's frame."""

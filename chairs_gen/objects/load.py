@@ -49,7 +49,10 @@ def load_object(path: str | os.PathLike, *, up_axis: str | None = None, front_ax
                 raise ObjectLoadError(f"{metadata_path}: malformed JSON ({exc})") from None
         return load_urdf(path, scale=scale, family=metadata.get("family"), metadata=metadata,
                          name=metadata.get("object_id"), ground_link=metadata.get("ground_link"),
-                         part_labels=part_labels, up_axis=up_axis, front_axis=front_axis)
+                         part_labels=part_labels, up_axis=up_axis, front_axis=front_axis,
+                         # object.json: an object this project wrote (generated or prepared), already in
+                         # the canonical frame, where a dataset's bodies are stored
+                         seat_origin=not metadata_path.exists())
     if suffix in MESH_SUFFIXES:
         return load_mesh_object(path, up_axis=up_axis, front_axis=front_axis, scale=scale,
                                 part_labels=part_labels)

@@ -119,7 +119,7 @@ def _check_tree(robot: yourdfpy.Robot, path: Path) -> str:
 def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None = None,
               metadata: dict | None = None, name: str | None = None,
               ground_link: str | None = None, part_labels: bool = True, up_axis: str | None = None,
-              front_axis: str | None = None) -> ArticulatedObject:
+              front_axis: str | None = None, seat_origin: bool = True) -> ArticulatedObject:
     """Load a URDF as an `ArticulatedObject` (standing on the floor, z = 0, at its default state).
     `up_axis` / `front_axis`: the root link's axes that point up (None: z) and the way a seated
     person faces (`mesh.axes_rotation`); the root's meshes and child joints are turned so that
@@ -129,8 +129,10 @@ def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None
     `part_labels`: where no link is a seat (by its `semantics.txt` label or its name), the faces of
     the links that are `other` or `chair_base` (`UNSPECIFIC`) get categories guessed from the
     object's geometry at its default state (`part_labels.labelled_parts`), as a plain mesh's; the
-    other links keep theirs, and the root moves in x and y to put the origin under the seat's centre
-    (`mesh.seat_centring`). False: every link keeps its name's category."""
+    other links keep theirs; and with `seat_origin` the rest placement moves in x and y to put the
+    origin under the seat's centre (`mesh.seat_centring`; False: the root stays over the origin, as
+    in an object this project wrote, whose bodies are stored in that frame). False: every link
+    keeps its name's category."""
     path = Path(path)
     if not path.is_file():
         raise ObjectLoadError(f"{path}: no such file")
@@ -190,10 +192,10 @@ def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None
 
     root_from_source = np.diag([scale, scale, scale, 1.0])  # each turn of the root below is composed onto it
 
-    def build(parts, joints):
+    def build(parts, joints, root_placement=None):
         obj = ArticulatedObject(name or robot.name or path.stem, [l.name for l in robot.links], parts, joints,
                                 family=family, metadata=metadata, source=str(path), ground_link=ground_link,
-                                root_from_source=root_from_source)
+                                root_from_source=root_from_source, root_placement=root_placement)
         return obj, obj.part_transforms(obj.default_state[None])[0].detach().cpu().double().numpy()
 
     to_canonical = axes_rotation(up_axis or "z", front_axis)
@@ -208,12 +210,12 @@ def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None
         obj, world_t_part = build(parts, joints)
     if part_labels and not any(p.category == "chair_seat" for p in parts):
         parts = labelled_parts(parts, world_t_part, relabel=[p.category in UNSPECIFIC for p in parts])
-        # a URDF that names no seat comes from elsewhere, its root anywhere: the origin goes under
-        # the seat as a mesh's (a URDF that names one, a dataset's included, keeps its frame)
-        centring = seat_centring([p.mesh for p in parts], world_t_part)
-        parts, joints = turned_root(parts, joints, root, centring)
-        root_from_source = centring @ root_from_source
         obj, _ = build(parts, joints)
+        if seat_origin:
+            # a URDF that names no seat comes from elsewhere, its root anywhere: its rest placement
+            # moves to put the origin under the seat, as a mesh's (the links' kinematics unchanged)
+            centring = seat_centring([p.mesh for p in parts], world_t_part)
+            obj, _ = build(parts, joints, centring @ obj.rest_placement)
     return obj
 
 
