@@ -39,9 +39,25 @@ class _ListOption(argparse.Action):
 
 
 def _load(args):
+    return _load_object(args.path, _loading(args))
+
+
+def _load_object(path, loading: dict):
+    """`objects.load_object` with `loading` (`LOADING_OPTIONS`), or, for one object's folder of a
+    CHAIRS release (AHOI_ROOT/Meshes_wt/<id>), `data.chairs.load_chairs_object` (the data layer
+    reads the release; objects cannot import it)."""
+    from chairs_gen.data.chairs import chairs_object_folder, load_chairs_object
     from chairs_gen.objects import load_object
 
-    return load_object(args.path, **_loading(args))
+    if chairs_object_folder(path) is None:
+        return load_object(path, **loading)
+    ignored = [f"--{name.replace('_', '-')}" for name, default in (("scale", 1.0), ("part_labels", True))
+               if loading.get(name, default) != default]
+    if ignored:
+        warnings.warn(f"{', '.join(ignored)} {'has' if len(ignored) == 1 else 'have'} no effect on a CHAIRS object "
+                      "(metres, its parts named)", ChairsGenWarning)
+    front = loading.get("front_axis")
+    return load_chairs_object(path, up_axis=loading.get("up_axis"), front_axis=None if front == "auto" else front)
 
 
 def _state(obj, args):
@@ -214,7 +230,6 @@ def _load_sample_object(args):
     """--object: a URDF, an object folder, a mesh, or DATASET_DIR:OBJECT_ID of a prepared dataset."""
     from pathlib import Path
 
-    from chairs_gen.objects import load_object
     from chairs_gen.objects.state import parse_state_args
 
     path = args.object
@@ -226,7 +241,7 @@ def _load_sample_object(args):
         path = str(Path(head) / "objects" / tail)
         if not Path(path).is_dir():
             raise ChairsGenError(f"{head}: no object {tail!r} in this prepared dataset")
-    obj = load_object(path, **_loading(args))
+    obj = _load_object(path, _loading(args))
     return obj, obj.state(parse_state_args(args.state))
 
 
@@ -383,7 +398,6 @@ def _recorded_loading(metadata: dict, path: str) -> dict:
 def cmd_view(args) -> int:
     from chairs_gen.body import load_body_model
     from chairs_gen.body.load import spec_of_model_name
-    from chairs_gen.objects import load_object
     from chairs_gen.sampling import load_samples
     from chairs_gen.viz.samples import write_samples_recording
 
@@ -394,7 +408,7 @@ def cmd_view(args) -> int:
     # read as the samples were drawn (its axes, scale and labels), but for the options given here
     loading = {**_recorded_loading(metadata, args.samples),
                **{name: value for name, value in _loading(args).items() if value is not None}}
-    obj = load_object(source, **loading)
+    obj = _load_object(source, loading)
     state = obj.state(metadata.get("state") or {})
     body = load_body_model(args.body or spec_of_model_name(metadata.get("body")))
     write_samples_recording(args.rrd, obj, state, body, params, scores, overlay=args.overlay,

@@ -262,3 +262,33 @@ def test_couch_refuses_unsafe_betas(tmp_path, body):
     with pytest.raises(ChairsGenError, match="refused to unpickle"):
         prepare_dataset("couch", root, tmp_path / "out", body, alignment=str(root / "alignment.json"))
     assert not (tmp_path / "out").exists()
+
+
+def test_a_chairs_object_folder_loads_as_the_prepared_object(chairs, tmp_path):
+    """`AHOI_ROOT/Meshes_wt/<id>` of a release is an object on its own: the one `data prepare`
+    writes (its joints' ranges from the release's DATA_FOLDER), at every state; without the
+    DATA_FOLDER its joints keep only their padding, with a warning."""
+    import shutil
+
+    from chairs_gen.data.chairs import PRISMATIC_PAD, load_chairs_object
+
+    root, out, _, _ = chairs
+    folder = root / "AHOI_ROOT" / "Meshes_wt" / "7"
+    loaded, prepared = load_chairs_object(folder), load_object(out / "objects" / "chairs_007")
+    assert loaded.joint_names == prepared.joint_names
+    torch.testing.assert_close(loaded.lower, prepared.lower)
+    torch.testing.assert_close(loaded.upper, prepared.upper)
+    for state in (prepared.default_state, prepared.upper):
+        for a, b in zip(loaded.posed_meshes(state), prepared.posed_meshes(state)):
+            np.testing.assert_allclose(a.vertices, b.vertices, atol=1e-5)
+    info = run_cli("objects", "info", str(folder), "--json")
+    assert info.returncode == 0, info.stderr
+    assert __import__("json").loads(info.stdout)["name"] == "chairs_007"
+    alone = tmp_path / "release"
+    shutil.copytree(root / "AHOI_ROOT", alone / "AHOI_ROOT")
+    with pytest.warns(UserWarning, match="its joints' ranges are unknown"):
+        bare = load_chairs_object(alone / "AHOI_ROOT" / "Meshes_wt" / "7")
+    lift = bare.joint_names.index("chair_base_prismatic")
+    assert float(bare.upper[lift]) == pytest.approx(PRISMATIC_PAD) and float(bare.lower[lift]) == pytest.approx(-PRISMATIC_PAD)
+    missing = run_cli("objects", "info", str(alone / "AHOI_ROOT" / "Meshes_wt" / "99"))
+    assert missing.returncode == 2 and len(missing.stderr.strip().splitlines()) == 1

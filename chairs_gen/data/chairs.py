@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -37,7 +38,7 @@ from scipy.spatial.transform import Rotation
 
 from chairs_gen.body.model import BodyModel
 from chairs_gen.data.prepared import object_entry, split_by_object, write_manifest, write_shard
-from chairs_gen.errors import ChairsGenError
+from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 from chairs_gen.files import UnsafePickleError, load_npy, load_restricted_pickle
 from chairs_gen.objects.articulated import ArticulatedObject, Joint, Part
 from chairs_gen.objects.procedural import write_object
@@ -338,6 +339,79 @@ def _bad_rows(arrays: dict[str, np.ndarray], rows: np.ndarray, meta: ChairsObjec
     return ~(np.all(np.isfinite(human), 1) & np.all(np.isfinite(parts), 1))
 
 
+def part_centroids(meta: ChairsObjectMeta, meshes: dict[int, trimesh.Trimesh]) -> dict[int, np.ndarray]:
+    """Each present part's vertex centroid in CHAIRS's object frame (what `object_axes` reads)."""
+    return {p: np.asarray(meshes[p].vertices).mean(0) + meta.init_shift[p] for p in meta.present}
+
+
+def visited_joint_values(arrays: dict[str, np.ndarray], rows: np.ndarray, meta: ChairsObjectMeta, object_id: int,
+                         max_residual: float = 0.01) -> tuple[dict[int, np.ndarray], dict[tuple[int, str], np.ndarray]]:
+    """(each present part's pose per row (R, 4, 4), the joint values the rows visit, keyed by
+    (part, 'revolute'|'prismatic')): recovered from the part poses (`recover_joint_values`); a
+    part that moves in ways its part_transform does not allow is an error."""
+    poses = pose_matrices(arrays["object_rotation"][rows][:, meta.present].astype(np.float64),
+                          arrays["object_location"][rows][:, meta.present].astype(np.float64))
+    pose_of = {p: poses[:, i] for i, p in enumerate(meta.present)}
+    values = {}
+    for p in meta.present:
+        if p == SEAT:
+            continue
+        parent = PARENT[p] if PARENT[p] in meta.present else SEAT
+        rel = np.linalg.inv(pose_of[parent]) @ pose_of[p]
+        theta, tau, residual = recover_joint_values(rel, meta.init_shift[p] - meta.init_shift[parent],
+                                                    meta.part_transform[p])
+        if residual.max() > max_residual:
+            worst = int(residual.argmax())
+            raise ChairsFormatError(f"object {object_id}: {PART_LIST[p]} moves in ways its part_transform does not "
+                                    f"allow ({residual[worst] * 1000:.0f} mm off at row {int(rows[worst])})")
+        values[(p, "revolute")], values[(p, "prismatic")] = theta, tau
+    return pose_of, values
+
+
+def chairs_object_folder(path: str | os.PathLike) -> tuple[Path, int] | None:
+    """(AHOI_ROOT, object id) where `path` is one object's folder of a CHAIRS release
+    (`AHOI_ROOT/Meshes_wt/<id>`), else None."""
+    path = Path(path)
+    if path.is_dir() and path.parent.name == "Meshes_wt" and path.name.isdigit():
+        return path.parent.parent, int(path.name)
+    return None
+
+
+def load_chairs_object(path: str | os.PathLike, *, up_axis: str | None = None, front_axis: str | None = None,
+                       max_residual: float = 0.01) -> ArticulatedObject:
+    """One object of a CHAIRS release from its folder (`AHOI_ROOT/Meshes_wt/<id>`), as `data prepare
+    chairs` builds it: its parts from `Metas/object_meta.pkl`, in canonical axes, with its joints'
+    ranges the ones the release's `DATA_FOLDER` (beside AHOI_ROOT) visits; without it (or without
+    rows of this object) the joints keep only their padding about 0, with a warning."""
+    found = chairs_object_folder(path)
+    if found is None:
+        raise ChairsFormatError(f"{path}: not a CHAIRS object folder (AHOI_ROOT/Meshes_wt/<id>)")
+    ahoi_root, object_id = found
+    meta = read_object_meta(ahoi_root).get(object_id)
+    if meta is None:
+        raise ChairsFormatError(f"{path}: object {object_id} is not in {ahoi_root}/Metas/object_meta.pkl")
+    if SEAT not in meta.present:
+        raise ChairsFormatError(f"object {object_id}: object_meta.pkl has no seat (chair_seat init_shift is zero)")
+    meshes = read_part_meshes(ahoi_root, object_id, meta.present)
+    data_folder = ahoi_root.parent / "DATA_FOLDER"
+    rows = np.zeros(0, dtype=np.int64)
+    if data_folder.is_dir():
+        arrays = read_samples(data_folder)
+        rows = np.flatnonzero(arrays["object_id"].astype(np.int64) == object_id)
+        rows = rows[~_bad_rows(arrays, rows, meta)]
+    if len(rows):
+        _, values = visited_joint_values(arrays, rows, meta, object_id, max_residual)
+    else:
+        warnings.warn(f"{path}: no rows of object {object_id} in {data_folder}: its joints' ranges are unknown, and "
+                      f"each keeps only its padding about 0 ({math.degrees(REVOLUTE_PAD):.0f} deg, "
+                      f"{PRISMATIC_PAD * 100:.0f} cm)", ChairsGenWarning)
+        values = {(p, kind): np.zeros(1) for p in meta.present for kind in ("revolute", "prismatic")}
+    obj = build_object(f"chairs_{object_id:03d}", meta, meshes, object_axes(part_centroids(meta, meshes), up_axis,
+                                                                             front_axis), values)
+    obj.source = str(path)
+    return obj
+
+
 def prepare_chairs(root: str | os.PathLike, out: str | os.PathLike, body: BodyModel, *, seed: int = 0,
                    skip_bad_rows: bool = False, up_axis: str | None = None, front_axis: str | None = None,
                    max_residual: float = 0.01, progress: Callable[[str], None] | None = None) -> dict:
@@ -372,24 +446,8 @@ def prepare_chairs(root: str | os.PathLike, out: str | os.PathLike, body: BodyMo
             if not len(rows):
                 continue
         meshes = read_part_meshes(release.ahoi_root, object_id, meta.present)
-        poses = pose_matrices(arrays["object_rotation"][rows][:, meta.present].astype(np.float64),
-                              arrays["object_location"][rows][:, meta.present].astype(np.float64))
-        pose_of = {p: poses[:, i] for i, p in enumerate(meta.present)}
-        values = {}
-        for p in meta.present:
-            if p == SEAT:
-                continue
-            parent = PARENT[p] if PARENT[p] in meta.present else SEAT
-            rel = np.linalg.inv(pose_of[parent]) @ pose_of[p]
-            theta, tau, residual = recover_joint_values(rel, meta.init_shift[p] - meta.init_shift[parent],
-                                                        meta.part_transform[p])
-            if residual.max() > max_residual:
-                worst = int(residual.argmax())
-                raise ChairsFormatError(f"object {object_id}: {PART_LIST[p]} moves in ways its part_transform does not "
-                                        f"allow ({residual[worst] * 1000:.0f} mm off at row {int(rows[worst])})")
-            values[(p, "revolute")], values[(p, "prismatic")] = theta, tau
-        centroids = {p: np.asarray(meshes[p].vertices).mean(0) + meta.init_shift[p] for p in meta.present}
-        axes = object_axes(centroids, up_axis, front_axis)
+        pose_of, values = visited_joint_values(arrays, rows, meta, object_id, max_residual)
+        axes = object_axes(part_centroids(meta, meshes), up_axis, front_axis)
         obj = build_object(name, meta, meshes, axes, values)
         if not (objects_dir / name / "object.urdf").exists():
             write_object(obj, objects_dir)
