@@ -800,7 +800,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="chairs-like: 60 procedural objects split 70/10/20 (the default dataset); "
                             "couch-like: 4 rigid objects, all for training; articulated-test: 16 articulated "
                             "objects no chairs-like dataset of the same seed holds, all for testing")
-    synth.add_argument("--out", required=True, help="output folder")
+    synth.add_argument("--out", help="output folder (default: datasets/RECIPE, where training/*.toml's [data] dir "
+                                      "looks for chairs-like)")
     synth.add_argument("--objects", type=_positive_int, help="number of objects (recipe default)")
     synth.add_argument("--per-object", type=_positive_int, help="interactions per object (recipe default)")
     synth.add_argument("--seed", type=int, default=0)
@@ -813,7 +814,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "of workers and threads")
     _body_argument(synth)
     _quiet_argument(synth)
-    synth.set_defaults(func=cmd_data_synth, folder_outputs=("out",))
+    synth.set_defaults(func=cmd_data_synth, folder_outputs=("out",), default_out=lambda a: f"datasets/{a.recipe}")
     prepare = dsub.add_parser("prepare", help="convert a CHAIRS or COUCH release into a prepared dataset",
                               description="Convert a real dataset release, read in its exact layout, into the "
                                           "prepared format (canonical frame, URDF objects, sharded npz). "
@@ -821,7 +822,8 @@ def build_parser() -> argparse.ArgumentParser:
     prepare.add_argument("source", choices=["chairs", "couch"])
     prepare.add_argument("--root", required=True, help="the release folder (CHAIRS: with AHOI_ROOT/ and DATA_FOLDER/; "
                                                        "COUCH: with objects/, betas/ and the MoCap npz files)")
-    prepare.add_argument("--out", required=True, help="output folder (must not exist or be empty, unless --force)")
+    prepare.add_argument("--out", help="output folder (must not exist or be empty, unless --force; default: "
+                                       "datasets/SOURCE/prepared, beside the dataset's card)")
     prepare.add_argument("--body", default=None,
                          help="body model for the subjects' pelvis joints (default smplx::male, the model both "
                               "releases were fitted with; set CHAIRS_GEN_SMPLX_DIR or give smplx:PATH:male)")
@@ -837,7 +839,8 @@ def build_parser() -> argparse.ArgumentParser:
                                              "{session: {subject: {chair: {angle: [3]}}}}")
     prepare.add_argument("--stride", type=_positive_int, default=5, help="COUCH: keep every STRIDE-th frame")
     _quiet_argument(prepare)
-    prepare.set_defaults(func=cmd_data_prepare, folder_outputs=("out",))
+    prepare.set_defaults(func=cmd_data_prepare, folder_outputs=("out",),
+                         default_out=lambda a: f"datasets/{a.source}/prepared")
     demo = commands.add_parser("demo", help="sample the shipped models on a few procedural chairs -> demo.rrd",
                                description="Generate a few procedural objects (articulated ones at two states), "
                                            "sample with the shipped models, filter, write a recording and print "
@@ -1006,6 +1009,8 @@ def _check_outputs(args) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "default_out", None) and args.out is None:  # the design's datasets/<name>/
+        args.out = args.default_out(args)
     warnings.showwarning = _one_line_warning
     try:
         _check_outputs(args)

@@ -148,7 +148,7 @@ def sitting_params(model, obj, state=None, sink: float = 0.0, batch: int = 1, fo
     for side in ("left", "right"):
         p.body_pose[:, names.index(f"{side}_hip") - 1] = axis_angle_to_matrix(torch.tensor([-math.pi / 2, 0, 0]))
         p.body_pose[:, names.index(f"{side}_knee") - 1] = axis_angle_to_matrix(torch.tensor([1.2, 0, 0]))
-    p = to_canonical(p)
+    p = to_canonical(p, model.rest_joints(p.betas)[:, 0])
     out = model(p)
     glute = out.vertices[:, model.vertex_groups["gluteus"]]
     height = obj.seat_height(state)

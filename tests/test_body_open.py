@@ -104,3 +104,20 @@ def test_cached_file_is_small_and_loads_fast(open_body):
     start = time.perf_counter()
     load_open_body()
     assert time.perf_counter() - start < 1.0
+
+
+def test_to_canonical_turns_every_vertex_about_the_origin(open_body):
+    """Native -> canonical is a rotation of the space: each vertex and joint of the turned bodies is
+    the native one turned (the root pivots at the pelvis J0, which the translation makes up for)."""
+    from chairs_gen.body.frames import NATIVE_TO_CANONICAL, to_canonical
+
+    g = torch.Generator().manual_seed(0)
+    native = BodyParams.from_axis_angle(torch.randn(3, 3, generator=g), 0.5 * torch.randn(3, 3, generator=g),
+                                        0.2 * torch.randn(3, 63, generator=g), betas=torch.randn(3, 10, generator=g))
+    turned = to_canonical(native, open_body.rest_joints(native.betas)[:, 0])
+    with torch.no_grad():
+        before, after = open_body(native), open_body(turned)
+    r = NATIVE_TO_CANONICAL
+    assert float(open_body.rest_joints(native.betas)[:, 0].norm(dim=-1).min()) > 0.02  # J0 off the origin
+    torch.testing.assert_close(after.vertices, before.vertices @ r.T, atol=1e-5, rtol=0)
+    torch.testing.assert_close(after.joints, before.joints @ r.T, atol=1e-5, rtol=0)

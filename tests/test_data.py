@@ -193,3 +193,19 @@ def test_an_object_gets_its_whole_budget_even_a_large_one(per_object):
     counts = {name: int((kept["program"] == name).sum()) for name in rates}
     assert counts[programs[0].name] < per_object / len(programs)
     assert min(counts[p.name] for p in programs[1:]) >= per_object // len(programs)
+
+
+def test_datasets_are_written_under_datasets_by_default(monkeypatch):
+    """The design's layout: `data synth` writes datasets/RECIPE (where the recipes' [data] dir
+    looks), `data prepare` datasets/SOURCE/prepared (beside the dataset's card)."""
+    from chairs_gen import cli
+
+    seen = {}
+    monkeypatch.setattr(cli, "cmd_data_synth", lambda args: seen.setdefault("synth", args.out) and 0)
+    monkeypatch.setattr(cli, "cmd_data_prepare", lambda args: seen.setdefault("prepare", args.out) and 0)
+    assert cli.main(["data", "synth", "--recipe", "couch-like"]) == 0
+    assert cli.main(["data", "prepare", "chairs", "--root", "r"]) == 0
+    assert seen == {"synth": "datasets/couch-like", "prepare": "datasets/chairs/prepared"}
+    seen.clear()
+    cli.main(["data", "synth", "--recipe", "couch-like", "--out", "elsewhere"])
+    assert seen == {"synth": "elsewhere"}
