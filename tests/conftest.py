@@ -37,6 +37,20 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
                           cwd=cwd, env={**os.environ, "PYTHONWARNINGS": "default"})
 
 
+# the rerun CLI of the environment the tests run in (activated or not)
+RERUN = str(Path(sys.executable).with_name("rerun"))
+
+
+def rerun_rrd(command: str, path: Path, *options: str) -> subprocess.CompletedProcess:
+    """`rerun rrd COMMAND PATH` (verify, print, ...)."""
+    return subprocess.run([RERUN, "rrd", command, *options, str(path)], capture_output=True, text=True)
+
+
+def assert_verified(path: Path) -> None:
+    result = rerun_rrd("verify", path)
+    assert result.returncode == 0, result.stderr
+
+
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """URDF rpy: R = Rz(yaw) Ry(pitch) Rx(roll), written out by hand."""
     cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)

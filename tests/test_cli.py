@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from conftest import run_cli
+from conftest import assert_verified, rerun_rrd, run_cli
 
 SUBCOMMANDS = [[], ["objects"], ["objects", "generate"], ["objects", "info"], ["objects", "view"],
                ["data"], ["data", "synth"], ["data", "info"]]
@@ -86,9 +86,7 @@ def test_view_writes_a_verified_recording_with_a_sweep(tmp_path):
     rrd = tmp_path / "recliner.rrd"
     result = run_cli("objects", "view", str(folder), "--rrd", str(rrd), "--sweep", "footrest_swing", "--steps", "5")
     assert result.returncode == 0, result.stderr
-    rerun = shutil.which("rerun") or str(__import__("pathlib").Path(sys.executable).parent / "rerun")
-    verify = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True)
-    assert verify.returncode == 0, verify.stderr
-    printed = subprocess.run([rerun, "rrd", "print", "-vv", str(rrd)], capture_output=True, text=True).stdout
+    assert_verified(rrd)
+    printed = rerun_rrd("print", rrd, "-vv").stdout
     assert "index_name: sweep" in printed  # the sweep timeline
     assert "/object/footrest/mesh" in printed and "Mesh3D:vertex_positions" in printed

@@ -3,12 +3,8 @@
 from __future__ import annotations
 
 import math
-import shutil
-import subprocess
-import sys
-from pathlib import Path
 
-from conftest import run_cli
+from conftest import assert_verified, rerun_rrd, run_cli
 
 from chairs_gen.demo import DEMO_OBJECTS, DEMO_OVERSAMPLE
 from chairs_gen.sampling import SampleSettings, default_model_dir
@@ -41,8 +37,8 @@ def test_demo_writes_a_recording_and_a_summary(tmp_path):
         assert 1 <= kept <= 2 and (kept == 2 or rounds == defaults.max_rounds)
     assert rrd.stat().st_size > 100_000 and f"rerun {rrd}" in result.stdout
     # the blueprint's text view can show one document only: exactly one under /score_table
-    rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
-    chunks = subprocess.run([rerun, "rrd", "print", str(rrd)], capture_output=True, text=True, check=True).stdout
+    assert_verified(rrd)
+    chunks = rerun_rrd("print", rrd).stdout
     tables = {line.split(" - ")[1] for line in chunks.splitlines()
               if " - /score_table" in line and "TextDocument:text" in line}
     assert tables == {"/score_table"}

@@ -14,7 +14,7 @@ import pytest
 import torch
 import trimesh
 
-from conftest import run_cli, sitting_params
+from conftest import RERUN, assert_verified, rerun_rrd, run_cli, sitting_params
 from tiny_data import write_tiny_dataset
 
 from chairs_gen.sampling import SampleSettings, covering_selection, load_samples, ranking_key
@@ -476,9 +476,7 @@ def test_view_recording_opens_in_the_viewer_and_shows_the_scene(trained, tmp_pat
     result = run_cli("view", str(samples), "--rrd", str(rrd))
     assert result.returncode == 0, result.stderr
     assert f"rerun {rrd}" in result.stdout
-    rerun = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
-    verify = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True)
-    assert verify.returncode == 0, verify.stderr
+    assert_verified(rrd)
     from PIL import Image
 
     seat, body_colors = (233, 196, 106), [(90, 200, 120), (240, 180, 60), (220, 80, 70)]
@@ -487,7 +485,7 @@ def test_view_recording_opens_in_the_viewer_and_shows_the_scene(trained, tmp_pat
     # before the recording is drawn (a blank view), so it gets up to three tries to show the scene
     for _ in range(3):
         shot.unlink(missing_ok=True)
-        render = subprocess.run([rerun, "--headless", "--window-size", "1600x1000", "--screenshot-to", str(shot),
+        render = subprocess.run([RERUN, "--headless", "--window-size", "1600x1000", "--screenshot-to", str(shot),
                                  str(rrd)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
         if not shot.exists():
             pytest.skip(f"the viewer cannot render here (needs libvulkan1 + mesa-vulkan-drivers): {render.stderr[-300:]}")
@@ -627,13 +625,14 @@ def test_evaluate_compare_and_data_view(trained, tmp_path):
             assert row["prior_score"] == pytest.approx(np.mean(filtered["scores"][object_id]["prior_score"]), rel=1e-5)
     assert "prior_score" in text
     assert "Articulated objects only (office_chair_0_002, stool_0_005):" in text
-    assert (compare_dir / "metrics_plain.png").stat().st_size > 1000 and (compare_dir / "samples.rrd").exists()
+    assert (compare_dir / "metrics_plain.png").stat().st_size > 1000
+    assert_verified(compare_dir / "samples.rrd")
     rrd = tmp_path / "data.rrd"
     result = run_cli("data", "view", str(data), "--split", "train", "--n", "3", "--rrd", str(rrd))
     assert result.returncode == 0 and rrd.stat().st_size > 10_000, result.stderr
+    assert_verified(rrd)
     # each ground-truth interaction's program is in the score table and on its body
-    rerun = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
-    printed = subprocess.run([rerun, "rrd", "print", "-vv", str(rrd)], capture_output=True, text=True).stdout
+    printed = rerun_rrd("print", rrd, "-vv").stdout
     assert " - /score_table -" in printed and "component: interaction" in printed
     bad = run_cli("data", "view", str(data), "--object", "nope", "--rrd", str(rrd))
     assert bad.returncode == 2 and "no object 'nope'" in bad.stderr
@@ -803,9 +802,8 @@ def test_recording_holds_the_point_cloud_hidden_until_toggled(open_body, ottoman
     params = sitting_params(open_body, ottoman, batch=3)
     rrd = tmp_path / "s.rrd"
     write_samples_recording(rrd, ottoman, ottoman.default_state, open_body, params, None)
-    rerun = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
-    assert subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True).returncode == 0
-    printed = subprocess.run([rerun, "rrd", "print", "-vv", str(rrd)], capture_output=True, text=True).stdout
+    assert_verified(rrd)
+    printed = rerun_rrd("print", rrd, "-vv").stdout
     chunk = printed.split(f"- /{POINT_CLOUD}/samples -")[1].split("Chunk(")[0]
     assert "Points3D:positions" in chunk
     assert f"ViewContents/overrides/{POINT_CLOUD}/visualizers" in printed and "EntityBehavior:visible" in printed
@@ -837,3 +835,17 @@ def test_spawn_starts_the_environments_viewer_or_says_why_not(monkeypatch, capsy
     cli._announce_recording(tmp_path / "s.rrd", spawn=True)
     assert started == [[str(Path(sys.executable).with_name("rerun")), str(tmp_path / "s.rrd")]]
     assert "opened the viewer" in capsys.readouterr().out
+
+
+def test_sample_trajectory_logs_the_denoising_steps(trained, tmp_path):
+    """`--trajectory`: every kept body at each denoising step, on its own timeline."""
+    data, checkpoint = trained
+    rrd = tmp_path / "t.rrd"
+    result = run_cli("sample", "--object", f"{data}:office_chair_0_002", "--checkpoint", str(checkpoint), "--n", "2",
+                     "--no-filter", "--steps", "5", "--trajectory", "--rrd", str(rrd), "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert_verified(rrd)
+    printed = rerun_rrd("print", rrd, "-vv").stdout
+    assert "index_name: denoising_step" in printed and "/samples/1/denoising" in printed
+    steps = {line for line in printed.splitlines() if " - /samples/0/denoising -" in line}
+    assert steps  # the step's bodies are logged per step
