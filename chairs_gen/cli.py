@@ -295,6 +295,8 @@ def _warn_filter_options_without_filtered_variant(args) -> None:
 def cmd_sample(args) -> int:
     from chairs_gen.sampling import SampleSettings, load_sampling_models, sample_interactions, settings_metadata
 
+    if args.screenshot and not args.rrd:
+        raise ChairsGenError("--screenshot renders the recording: give --rrd too")
     if args.trajectory and not args.rrd:
         warnings.warn("--trajectory logs the denoising steps to the recording; without --rrd there is none",
                       ChairsGenWarning)
@@ -351,17 +353,15 @@ def cmd_sample(args) -> int:
         write_samples_recording(args.rrd, obj, state, body, samples.params, samples.scores, overlay=args.overlay,
                                 trajectory=trajectory, labels=report["interactions"],
                                 title=f"{obj.name}: {report['kept']} samples")
-        _announce_recording(args.rrd, args.spawn)
+        _announce_recording(args.rrd, args.spawn, args.screenshot)
     return 0
 
 
 def _viewer() -> tuple[str | None, str]:
     """The rerun viewer `--spawn` starts, or None and why it cannot start here."""
-    import shutil
-    from pathlib import Path
+    from chairs_gen.viz.recording import viewer_executable
 
-    beside = Path(sys.executable).with_name("rerun")  # the environment's own, where it is not activated
-    viewer = str(beside) if beside.is_file() else shutil.which("rerun")
+    viewer = viewer_executable()
     if viewer is None:
         return None, "no rerun viewer installed"
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -369,9 +369,16 @@ def _viewer() -> tuple[str | None, str]:
     return viewer, ""
 
 
-def _announce_recording(path, spawn: bool) -> None:
+def _announce_recording(path, spawn: bool, screenshot=None) -> None:
     import subprocess
 
+    if screenshot:
+        from chairs_gen.viz.recording import screenshot as take_screenshot
+
+        if not take_screenshot(path, screenshot):
+            warnings.warn(f"{screenshot}: the viewer shot before the scene was drawn, three times; run it again",
+                          ChairsGenWarning)
+        print(f"wrote {screenshot} (the viewer, headless)")
     if spawn:
         viewer, why_not = _viewer()
         if viewer:
@@ -414,7 +421,7 @@ def cmd_view(args) -> int:
     write_samples_recording(args.rrd, obj, state, body, params, scores, overlay=args.overlay,
                             labels=metadata.get("report", {}).get("interactions"),
                             title=f"{obj.name}: {params.batch_size} samples")
-    _announce_recording(args.rrd, args.spawn)
+    _announce_recording(args.rrd, args.spawn, args.screenshot)
     return 0
 
 
@@ -531,7 +538,7 @@ def cmd_data_view(args) -> int:
     programs = [str(data["program"][dataset.rows[i][1]]) for i in rows]
     write_samples_recording(args.rrd, dataset.object(object_id), states, body, params, None, labels=programs,
                             title=f"{object_id}: {len(rows)} ground-truth interactions ({', '.join(sorted(set(programs)))})")
-    _announce_recording(args.rrd, False)
+    _announce_recording(args.rrd, False, args.screenshot)
     return 0
 
 
@@ -648,6 +655,12 @@ def _part_labels_argument(parser: argparse.ArgumentParser, default: bool | None 
                              "name none): label each face of their unnamed links (and base_link) seat, back, arm or "
                              "base by where it lies against the seat, as the model's object encoder reads them "
                              "(default); --no-part-labels: names only, unnamed faces 'other'")
+
+
+def _screenshot_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--screenshot", metavar="PNG",
+                        help="also render the recording in the rerun viewer, headless, into this PNG (to look at "
+                             "on a machine without a display; needs Vulkan: Debian's libvulkan1, mesa-vulkan-drivers)")
 
 
 def _prior_arguments(parser: argparse.ArgumentParser, help: str) -> None:
@@ -898,8 +911,9 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--rrd", help="also write a rerun recording")
     sample.add_argument("--overlay", action="store_true", help="overlay the bodies on one object (default: a grid)")
     sample.add_argument("--spawn", action="store_true", help="open the viewer when one can start")
+    _screenshot_argument(sample)
     _quiet_argument(sample)
-    sample.set_defaults(func=cmd_sample, file_outputs=("out", "rrd"))
+    sample.set_defaults(func=cmd_sample, file_outputs=("out", "rrd", "screenshot"))
     view = commands.add_parser("view", help="log saved samples to a rerun recording",
                                description="Log a samples .npz (from `chairs-gen sample`) to a rerun recording.")
     view.add_argument("samples", help="samples .npz")
@@ -909,7 +923,8 @@ def build_parser() -> argparse.ArgumentParser:
     _body_argument(view)
     view.add_argument("--overlay", action="store_true")
     view.add_argument("--spawn", action="store_true")
-    view.set_defaults(func=cmd_view, file_outputs=("rrd",))
+    _screenshot_argument(view)
+    view.set_defaults(func=cmd_view, file_outputs=("rrd", "screenshot"))
     dview = dsub.add_parser("view", help="log a prepared dataset's ground-truth interactions to rerun",
                             description="Log one object's ground-truth interactions (the object at each sample's "
                                         "articulation state + the body) to a rerun recording.")
@@ -918,8 +933,9 @@ def build_parser() -> argparse.ArgumentParser:
     dview.add_argument("--split", default="train", choices=["train", "val", "test"])
     dview.add_argument("--n", type=_positive_int, default=16, help="interactions to show")
     dview.add_argument("--rrd", required=True)
+    _screenshot_argument(dview)
     _body_argument(dview)
-    dview.set_defaults(func=cmd_data_view, file_outputs=("rrd",))
+    dview.set_defaults(func=cmd_data_view, file_outputs=("rrd", "screenshot"))
     evaluate = commands.add_parser("evaluate", help="measure a diffusion model or an interaction prior on a prepared split",
                                    description="A diffusion checkpoint: sample it on every object of a split and "
                                                "report penetration, contact, plausible rate, diversity (APD), "

@@ -472,32 +472,37 @@ def test_view_recording_opens_in_the_viewer_and_shows_the_scene(trained, tmp_pat
     samples = tmp_path / "s.npz"
     assert run_cli("sample", "--object", f"{data}:dining_chair_0_000", "--checkpoint", str(checkpoint), "--n", "2",
                    "--no-filter", "--out", str(samples), "--quiet").returncode == 0
-    rrd = tmp_path / "view.rrd"
-    result = run_cli("view", str(samples), "--rrd", str(rrd))
+    rrd, shot = tmp_path / "view.rrd", tmp_path / "shot.png"
+    # the real viewer, headless: `--screenshot` renders the recording (shooting again where it shot
+    # before the scene was drawn)
+    result = run_cli("view", str(samples), "--rrd", str(rrd), "--screenshot", str(shot))
+    if result.returncode == 2 and "cannot render here" in result.stderr:
+        pytest.skip(f"the viewer cannot render here (needs libvulkan1 + mesa-vulkan-drivers): {result.stderr[-300:]}")
     assert result.returncode == 0, result.stderr
-    assert f"rerun {rrd}" in result.stdout
+    assert f"rerun {rrd}" in result.stdout and f"wrote {shot}" in result.stdout
     assert_verified(rrd)
     from PIL import Image
 
     seat, body_colors = (233, 196, 106), [(90, 200, 120), (240, 180, 60), (220, 80, 70)]
-    shot = tmp_path / "shot.png"
-    # the headless viewer takes its screenshot on its own schedule: on a loaded machine it can come
-    # before the recording is drawn (a blank view), so it gets up to three tries to show the scene
-    for _ in range(3):
-        shot.unlink(missing_ok=True)
-        render = subprocess.run([RERUN, "--headless", "--window-size", "1600x1000", "--screenshot-to", str(shot),
-                                 str(rrd)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
-        if not shot.exists():
-            pytest.skip(f"the viewer cannot render here (needs libvulkan1 + mesa-vulkan-drivers): {render.stderr[-300:]}")
-        pixels = np.asarray(Image.open(shot).convert("RGB")).reshape(-1, 3).astype(int)
+    pixels = np.asarray(Image.open(shot).convert("RGB")).reshape(-1, 3).astype(int)
 
-        def share(color, tolerance=40):
-            return float((np.abs(pixels - np.array(color)).max(1) < tolerance).mean())
+    def share(color, tolerance=40):
+        return float((np.abs(pixels - np.array(color)).max(1) < tolerance).mean())
 
-        if share(seat) > 0.001:
-            break
     assert share(seat) > 0.001  # the seat, in its category colour
     assert max(share(c) for c in body_colors) > 0.005  # bodies, in a plausibility colour
+    no_rrd = run_cli("sample", "--object", f"{data}:dining_chair_0_000", "--screenshot", str(tmp_path / "x.png"))
+    assert no_rrd.returncode == 2 and "give --rrd too" in no_rrd.stderr
+
+
+def test_colourful_share_tells_a_drawn_scene_from_the_viewers_greys():
+    from chairs_gen.viz.recording import COLOURFUL_SHARE, colourful_share
+
+    greys = np.tile(np.linspace(20, 230, 100, dtype=np.uint8)[:, None, None], (1, 100, 3))
+    assert colourful_share(greys) == 0.0
+    drawn = greys.copy()
+    drawn[40:60, 40:60] = (233, 196, 106)  # a seat, 4 % of the view
+    assert colourful_share(drawn) == pytest.approx(0.04) and colourful_share(drawn) > COLOURFUL_SHARE
 
 
 def test_metrics_against_known_sets():
