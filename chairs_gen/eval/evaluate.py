@@ -320,4 +320,6 @@ def _comparison_recording(path: Path, results: dict, data, split: str, variant: 
                 for i, v in enumerate(vertices[:4]):
                     rec.log(f"{cell}/body_{i}", rr.Mesh3D(vertex_positions=v.astype(np.float32), triangle_indices=faces,
                                                           albedo_factor=colors[i]), static=True)
-            rec.log(f"runs/{name}/label", rr.TextDocument(name), static=True)
+            # the run's name at the start of its row, in the 3D view itself
+            rec.log(f"runs/{name}/label", rr.Points3D([[-1.2, 2.5 * row, 0.0]], labels=[name], radii=0.02,
+                                                       show_labels=True), static=True)
