@@ -200,6 +200,7 @@ def test_couch_bodies_sit_on_the_scan_in_the_canonical_frame(couch, body):
         with torch.no_grad():
             pelvis = body(params).joints[:, 0].double().numpy()
         seat_centre_x = high[0] - truth.seat_depth / 2
+        assert seat_centre_x == pytest.approx(0.0, abs=2e-3)  # the origin under the seat's centre, not the back's
         np.testing.assert_allclose(pelvis, np.tile([seat_centre_x, 0.0, truth.seat_top + truth.pelvis_above_seat],
                                                    (len(pelvis), 1)), atol=1e-4)
         forward, up = facing_and_up(params)

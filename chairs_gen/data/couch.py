@@ -17,7 +17,8 @@ Conversion: the scan is centred on its bounding-box centre (as the official code
 point maps into the MoCap frame by `v = R_chair (v_scan - centre) + t_chair`, `R_chair = R[0]
 Rodrigues(angle)`, `t_chair = t[0]`, so the bodies are moved into the scan's frame. Then
 everything is turned Y up -> Z up, and about the vertical so the subjects' mean facing direction
-is +X, and put on the floor. SMPL-H's 21 body joints and 2 x 15 hand joints are SMPL-X's; its
+is +X, and put on the floor with the origin under the seat's centre (`mesh.seat_centring`, the
+canonical frame's rule; the back leaves the footprint's centre behind it). SMPL-H's 21 body joints and 2 x 15 hand joints are SMPL-X's; its
 `trans` is the pelvis position (the official layer centres on joint 0), so SMPL-X's `transl` is
 the pelvis minus the body model's rest pelvis for the subject's betas.
 """
@@ -43,6 +44,7 @@ from chairs_gen.data.prepared import object_entry, write_manifest, write_shard
 from chairs_gen.errors import ChairsGenError, ChairsGenWarning
 from chairs_gen.files import UnsafePickleError, load_restricted_pickle
 from chairs_gen.objects.articulated import ArticulatedObject, Part
+from chairs_gen.objects.mesh import seat_centring
 from chairs_gen.objects.procedural import write_object
 
 SEQUENCE = re.compile(r"^(?P<session>session\d+)_(?P<subject>subject\d+)_(?P<chair>chair\d|sofa)_(?P<action>[a-z]+)\d*(?P<rest>.*)$")
@@ -211,6 +213,9 @@ def prepare_couch(root: str | os.PathLike, out: str | os.PathLike, body: BodyMod
         vertices = (np.asarray(scan.vertices) - centre) @ to_canonical.T
         low, high = vertices.min(0), vertices.max(0)
         offset = np.array([-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]])
+        # the canonical origin is under the seat's centre (where the back leaves the footprint's
+        # centre off it); the scan and its bodies move together
+        offset += seat_centring([trimesh.Trimesh(vertices + offset, scan.faces, process=False)], np.eye(4)[None])[:3, 3]
         name = f"couch_{chair}"
         obj = ArticulatedObject(name, [name], [Part(name, "other", trimesh.Trimesh(vertices + offset, scan.faces,
                                                                                    process=False))], [],
