@@ -293,3 +293,20 @@ def test_a_chairs_object_folder_loads_as_the_prepared_object(chairs, tmp_path):
     assert float(bare.upper[lift]) == pytest.approx(PRISMATIC_PAD) and float(bare.lower[lift]) == pytest.approx(-PRISMATIC_PAD)
     missing = run_cli("objects", "info", str(alone / "AHOI_ROOT" / "Meshes_wt" / "99"))
     assert missing.returncode == 2 and len(missing.stderr.strip().splitlines()) == 1
+
+
+def test_couch_front_is_where_the_seated_subjects_face():
+    """Frames of a subject walking up to the chair (standing, facing it: the other way) do not turn
+    the front; a mean over every frame would."""
+    from scipy.spatial.transform import Rotation
+
+    from chairs_gen.data.couch import seated_heading
+
+    def facing(yaw, count):  # SMPL's root facing +Z turned about +Y (Y up)
+        return Rotation.from_rotvec(np.tile([0.0, yaw, 0.0], (count, 1))).as_matrix()
+
+    root = np.concatenate([facing(0.3, 10), facing(0.3 + math.pi, 30)])  # 10 seated frames, 30 approaching
+    height = np.concatenate([np.full(10, 0.5), np.full(30, 0.95)])
+    assert seated_heading(root, height) == pytest.approx(0.3, abs=1e-9)
+    everything = np.arctan2(root[:, 0, 2], root[:, 2, 2])
+    assert abs(math.atan2(np.sin(everything).mean(), np.cos(everything).mean()) - 0.3) > 3  # the old mean: backwards

@@ -17,7 +17,7 @@ Conversion: the scan is centred on its bounding-box centre (as the official code
 point maps into the MoCap frame by `v = R_chair (v_scan - centre) + t_chair`, `R_chair = R[0]
 Rodrigues(angle)`, `t_chair = t[0]`, so the bodies are moved into the scan's frame. Then
 everything is turned Y up -> Z up, and about the vertical so the subjects' mean facing direction
-is +X, and put on the floor with the origin under the seat's centre (`mesh.seat_centring`, the
+is +X (over the frames where they sit: `seated_heading`), and put on the floor with the origin under the seat's centre (`mesh.seat_centring`, the
 canonical frame's rule; the back leaves the footprint's centre behind it). SMPL-H's 21 body joints and 2 x 15 hand joints are SMPL-X's; its
 `trans` is the pelvis position (the official layer centres on joint 0), so SMPL-X's `transl` is
 the pelvis minus the body model's rest pelvis for the subject's betas.
@@ -154,6 +154,19 @@ def _heading(rotation: np.ndarray) -> np.ndarray:
     return np.arctan2(forward[:, 0], forward[:, 2])
 
 
+SEATED_WITHIN = 0.15  # m: frames whose pelvis is this near the lowest of a chair's frames are seated
+
+
+def seated_heading(root: np.ndarray, pelvis_height: np.ndarray) -> float:
+    """The mean facing direction (yaw about +Y, from +Z) of the subjects seated on a chair: over
+    the frames whose pelvis is within SEATED_WITHIN of the lowest (a subject walking up to the
+    chair faces it, the opposite way, and would pull a mean over every frame off the seat's front).
+    `root` (K, 3, 3) root rotations, `pelvis_height` (K,), Y-up scan frame."""
+    seated = pelvis_height <= pelvis_height.min() + SEATED_WITHIN
+    heading = _heading(root[seated])
+    return math.atan2(np.sin(heading).mean(), np.cos(heading).mean())
+
+
 def prepare_couch(root: str | os.PathLike, out: str | os.PathLike, body: BodyModel, *, alignment: str | None = None,
                   stride: int = 5, seed: int = 0, progress: Callable[[str], None] | None = None) -> dict:
     """Convert a COUCH release into a prepared dataset at `out`; returns the manifest."""
@@ -206,8 +219,8 @@ def prepare_couch(root: str | os.PathLike, out: str | os.PathLike, body: BodyMod
                 for k, v in per_chair[chair].items()}
         scan = trimesh.load(_scan_path(root, chair), force="mesh", process=False)
         centre = 0.5 * (scan.vertices.max(0) + scan.vertices.min(0))
-        # turn Y up -> Z up, then about the vertical so the mean facing direction is +X
-        mean_heading = math.atan2(np.sin(_heading(data["root"])).mean(), np.cos(_heading(data["root"])).mean())
+        # turn Y up -> Z up, then about the vertical so that the seated subjects face +X
+        mean_heading = seated_heading(data["root"], data["pelvis"][:, 1])
         yaw = Rotation.from_rotvec([0.0, -mean_heading, 0.0]).as_matrix()
         to_canonical = Y_UP_TO_Z_UP @ yaw
         vertices = (np.asarray(scan.vertices) - centre) @ to_canonical.T
