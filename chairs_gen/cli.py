@@ -226,13 +226,29 @@ def cmd_data_info(args) -> int:
     return 0
 
 
+def _dataset_object(object_id: str, root: str = "datasets") -> str | None:
+    """The folder of the prepared datasets' object `object_id` under `root` (the design's
+    datasets/<name>/), where exactly one dataset there holds it; None where none does."""
+    from pathlib import Path
+
+    found = sorted(str(p) for p in Path(root).glob(f"*/objects/{object_id}")
+                   if p.is_dir() and (p.parent.parent / "manifest.json").is_file())
+    if len(found) > 1:
+        datasets = ", ".join(f"{Path(f).parent.parent}:{object_id}" for f in found)
+        raise ChairsGenError(f"{object_id}: an object of several prepared datasets; give one of {datasets}")
+    return found[0] if found else None
+
+
 def _load_sample_object(args):
-    """--object: a URDF, an object folder, a mesh, or DATASET_DIR:OBJECT_ID of a prepared dataset."""
+    """--object: a URDF, an object folder, a mesh, DATASET_DIR:OBJECT_ID of a prepared dataset, or
+    an OBJECT_ID of the one dataset under datasets/ that holds it."""
     from pathlib import Path
 
     from chairs_gen.objects.state import parse_state_args
 
     path = args.object
+    if not Path(path).exists() and ":" not in path and "/" not in path:
+        path = _dataset_object(path) or path
     head, sep, tail = path.rpartition(":")
     if sep and Path(head, "manifest.json").is_file():
         from chairs_gen.data.prepared import read_manifest
@@ -330,6 +346,8 @@ def cmd_sample(args) -> int:
                         "body": body.name, "settings": settings_metadata(settings)}
     report = samples.report
     dropped = ", ".join(f"{k} {v}" for k, v in report["dropped"].items()) or "none"
+    if sum(report["dropped"].values()) > report["drawn"] - report["passed"]:
+        dropped += "; one can fail several"
     rounds = f" in {report['rounds']} rounds" if report["rounds"] > 1 else ""
     centred = f" ({report['centred']} of them cluster centres)" if "centred" in report else ""
     repaired = f", moved {report['repaired']} out of or back to the object" if "repaired" in report else ""
@@ -868,8 +886,10 @@ def build_parser() -> argparse.ArgumentParser:
                                              "(+ classifier-free and physics guidance), plausibility filter "
                                              "(penetration, contact, interaction prior), optional refinement.")
     defaults = SampleSettings()  # one source of the sampling defaults
-    sample.add_argument("--object", required=True, help="URDF, object folder (also PartNet-Mobility's), mesh "
-                                                        "(OBJ/PLY/STL/GLB) or DATASET_DIR:OBJECT_ID of a prepared dataset")
+    sample.add_argument("--object", required=True, help="URDF, object folder (also PartNet-Mobility's and a CHAIRS "
+                                                        "release's AHOI_ROOT/Meshes_wt/<id>), mesh (OBJ/PLY/STL/GLB), "
+                                                        "DATASET_DIR:OBJECT_ID of a prepared dataset, or an OBJECT_ID "
+                                                        "of the one dataset under datasets/ holding it")
     sample.add_argument("--state", nargs="*", action=_ListOption, metavar="NAME=VALUE", default=[],
                         help="articulation state (rad or m); unnamed joints stay at their default")
     _loading_arguments(sample)

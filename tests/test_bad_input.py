@@ -292,3 +292,19 @@ def test_sampler_options_left_without_effect_are_named(tmp_path, options, warnin
     acting = ["--steps", "5"] if "--steps" in options else ["--guidance", *options]
     quiet = run_cli("sample", "--object", str(tmp_path / "nope.urdf"), *acting)
     assert "no effect" not in quiet.stderr and "no such file" in quiet.stderr
+
+
+def test_a_bare_object_id_is_found_in_the_one_dataset_holding_it(tmp_path):
+    from chairs_gen.cli import _dataset_object
+    from chairs_gen.errors import ChairsGenError
+
+    for name in ("chairs-like", "couch-like"):
+        (tmp_path / name / "objects").mkdir(parents=True)
+        (tmp_path / name / "manifest.json").write_text("{}")
+    (tmp_path / "chairs-like" / "objects" / "armchair_0_031").mkdir()
+    (tmp_path / "loose" / "objects" / "armchair_0_031").mkdir(parents=True)  # no manifest: not a dataset
+    assert _dataset_object("armchair_0_031", tmp_path) == str(tmp_path / "chairs-like" / "objects" / "armchair_0_031")
+    assert _dataset_object("sofa_0_014", tmp_path) is None
+    (tmp_path / "couch-like" / "objects" / "armchair_0_031").mkdir()
+    with pytest.raises(ChairsGenError, match="several prepared datasets; give one of .*chairs-like:armchair_0_031"):
+        _dataset_object("armchair_0_031", tmp_path)

@@ -48,6 +48,9 @@ def test_sample_filters_ranks_and_saves(trained, tmp_path):
     assert (report["passed"] >= 4) or rounds == 4
     drew = f"drew {16 * rounds} in {rounds} rounds" if rounds > 1 else "drew 16"
     assert f"{drew}, dropped {16 * rounds - report['passed']}" in result.stdout
+    # the reasons overlap (a candidate can penetrate and float): the line says so where they add up to more
+    overlapping = sum(report["dropped"].values()) > 16 * rounds - report["passed"]
+    assert ("one can fail several" in result.stdout) == overlapping
     # everything kept is within the thresholds (unless nothing passed) and sorted best first
     if not report["fallback"]:
         assert (scores["penetration_depth"] <= 0.05).all() and (scores["body_penetration_max"] <= 0.05).all()
