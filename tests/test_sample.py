@@ -850,7 +850,8 @@ def test_sample_trajectory_logs_the_denoising_steps(trained, tmp_path):
     data, checkpoint = trained
     rrd = tmp_path / "t.rrd"
     result = run_cli("sample", "--object", f"{data}:office_chair_0_002", "--checkpoint", str(checkpoint), "--n", "2",
-                     "--no-filter", "--steps", "5", "--trajectory", "--rrd", str(rrd), "--quiet")
+                     "--no-filter", "--steps", "5", "--trajectory", "--rrd", str(rrd), "--out", str(tmp_path / "t.npz"),
+                     "--quiet")
     assert result.returncode == 0, result.stderr
     assert_verified(rrd)
     printed = rerun_rrd("print", rrd, "-vv").stdout
