@@ -249,7 +249,6 @@ def compare(runs: dict[str, str], data: str | os.PathLike, out: str | os.PathLik
     `prior`, `filter_options` and `sampling_options` are `evaluate`'s, the same for every run (so
     that every run is sampled, and every filter ranks and keeps its candidates, the same way)."""
     from chairs_gen.files import atomic_directory, write_text
-
     from chairs_gen.sampling import load_checkpoint_for_sampling
 
     out = Path(out)

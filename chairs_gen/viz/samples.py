@@ -2,7 +2,7 @@
 
 Layout: one grid cell per sample under `/samples/<i>` (the object at the sample's state + the
 body), side by side on a grid, or all overlaid on one object. Bodies are coloured by plausibility
-(green: penetration and contact within 2 cm; amber: one of them over; red: both), scores are
+(green: penetration, both ways, and contact within 2 cm; amber: one of them over; red: both), scores are
 logged as `AnyValues` on each sample (readable in the selection panel), as scalars over the
 `sample` timeline (plotted, sortable) and as a markdown table. With a trajectory, the bodies are
 also logged per denoising step on the `denoising_step` timeline. The object's point cloud is logged
