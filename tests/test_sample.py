@@ -858,3 +858,18 @@ def test_sample_trajectory_logs_the_denoising_steps(trained, tmp_path):
     assert "index_name: denoising_step" in printed and "/samples/1/denoising" in printed
     steps = {line for line in printed.splitlines() if " - /samples/0/denoising -" in line}
     assert steps  # the step's bodies are logged per step
+
+
+def test_recording_scores_are_a_sortable_table(open_body, ottoman, tmp_path):
+    """The scores, one row per sample on the `sample` timeline, in a dataframe view (sortable by a
+    click on a column's header) beside the plots and the markdown table."""
+    from chairs_gen.viz.samples import write_samples_recording
+
+    params = sitting_params(open_body, ottoman, batch=2)
+    scores = {"penetration_depth": np.array([0.0, 0.03]), "contact_value": np.array([0.0, 0.0])}
+    rrd = tmp_path / "s.rrd"
+    write_samples_recording(rrd, ottoman, ottoman.default_state, open_body, params, scores)
+    assert_verified(rrd)
+    printed = rerun_rrd("print", rrd, "-vv").stdout
+    assert "DataframeQuery:timeline" in printed
+    assert " - /scores/samples/penetration_depth -" in printed

@@ -4,7 +4,7 @@ Layout: one grid cell per sample under `/samples/<i>` (the object at the sample'
 body), side by side on a grid, or all overlaid on one object. Bodies are coloured by plausibility
 (green: penetration, both ways, and contact within 2 cm; amber: one of them over; red: both), scores are
 logged as `AnyValues` on each sample (readable in the selection panel), as scalars over the
-`sample` timeline (plotted, sortable) and as a markdown table. With a trajectory, the bodies are
+`sample` timeline (plotted, and a dataframe view's rows, sortable by any column) and as a markdown table. With a trajectory, the bodies are
 also logged per denoising step on the `denoising_step` timeline. The object's point cloud is logged
 under `point_cloud/<root>`, hidden by the blueprint (the eye icon in its blueprint panel shows it).
 """
@@ -132,8 +132,12 @@ def samples_blueprint(with_scores: bool, root: str = "samples") -> rrb.Blueprint
                              overrides={f"/{POINT_CLOUD}": rrb.EntityBehavior(visible=False)})
     if not with_scores:
         return rrb.Blueprint(main, collapse_panels=True)
+    # the scores as a table with a row per sample, sortable by any column (click its header), beside
+    # the markdown table that names each sample's interaction
+    sortable = rrb.DataframeView(origin="/scores", name="scores (sortable)",
+                                 query=rrb.archetypes.DataframeQuery(timeline="sample", apply_latest_at=True))
     side = rrb.Vertical(rrb.TimeSeriesView(origin="/scores", name="scores by sample"),
-                        rrb.TextDocumentView(origin="/score_table", name="score table"))
+                        rrb.Tabs(rrb.TextDocumentView(origin="/score_table", name="score table"), sortable))
     return rrb.Blueprint(rrb.Horizontal(main, side, column_shares=[3, 1]), collapse_panels=False)
 
 
