@@ -108,15 +108,14 @@ def load_mesh_object(path: str | os.PathLike, *, up_axis: str | None = None, fro
     low, high = mesh.bounds
     on_floor = np.eye(4)
     on_floor[:3, 3] = [-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]]
-    mesh.apply_transform(on_floor)
-    # a quarter turn about the centre of the footprint keeps it centred
-    turn = facing_turn([mesh], np.eye(4)[None], to_canonical, front_axis, str(path))
-    mesh.apply_transform(turn)
+    # the turn and the centring are found on the faces posed so far; the vertices move once, at the end.
+    # A quarter turn about the centre of the footprint keeps it centred
+    turn = facing_turn([mesh], on_floor[None], to_canonical, front_axis, str(path))
     # the model places bodies relative to the origin, which its training objects all have under the
     # seat: the footprint's centre is 3-5 cm off it for an armchair or a lounge chair, and its
     # candidates passed and covered worse (docs/results.md, 2026-12-25 11:23)
-    centring = seat_centring([mesh], np.eye(4)[None])
-    mesh.apply_transform(centring)
+    centring = seat_centring([mesh], (turn @ on_floor)[None])
+    mesh.apply_transform(centring @ turn @ on_floor)
     name = path.stem
     parts = [Part(name, "other", mesh)]
     if part_labels:

@@ -210,12 +210,11 @@ def load_urdf(path: str | os.PathLike, *, scale: float = 1.0, family: str | None
         obj, world_t_part = build(parts, joints)
     if part_labels and not any(p.category == "chair_seat" for p in parts):
         parts = labelled_parts(parts, world_t_part, relabel=[p.category in UNSPECIFIC for p in parts])
-        obj, _ = build(parts, joints)
-        if seat_origin:
-            # a URDF that names no seat comes from elsewhere, its root anywhere: its rest placement
-            # moves to put the origin under the seat, as a mesh's (the links' kinematics unchanged)
-            centring = seat_centring([p.mesh for p in parts], world_t_part)
-            obj, _ = build(parts, joints, centring @ obj.rest_placement)
+        # a URDF that names no seat comes from elsewhere, its root anywhere: its rest placement (the
+        # labels leave the geometry as it was) moves to put the origin under the seat, as a mesh's
+        # (the links' kinematics unchanged)
+        placement = seat_centring([p.mesh for p in parts], world_t_part) @ obj.rest_placement if seat_origin else None
+        obj, _ = build(parts, joints, placement)
     return obj
 
 
