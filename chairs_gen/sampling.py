@@ -587,11 +587,17 @@ def load_checkpoint_for_sampling(directory: str | os.PathLike):
 
 def load_prior(directory: str | os.PathLike):
     """(prior, the name of the body it was trained with) of an interaction-prior checkpoint."""
-    from chairs_gen.body.load import model_name_of_spec
     from chairs_gen.train.checkpoint import load_checkpoint
 
     prior, config = load_checkpoint(directory, "prior")
-    return prior, model_name_of_spec(config["model"].get("body"))
+    return prior, prior_body(config)
+
+
+def prior_body(config: dict) -> str:
+    """The name of the body an interaction prior's checkpoint config was trained with."""
+    from chairs_gen.body.load import model_name_of_spec
+
+    return model_name_of_spec(config["model"].get("body"))
 
 
 def check_prior_body(prior_body: str, body: BodyModel) -> None:
@@ -604,15 +610,14 @@ def check_prior_body(prior_body: str, body: BodyModel) -> None:
 def shipped_prior_for(body_name: str) -> Path | None:
     """The shipped prior's folder where it is installed and scores `body_name`'s body (its voxels
     are that body's); None otherwise, with a warning where it is installed for another body."""
-    from chairs_gen.body.load import model_name_of_spec
     from chairs_gen.train.checkpoint import read_config
 
     shipped = default_model_dir("prior")
     if not (shipped / "config.json").exists():
         return None
-    prior_body = model_name_of_spec(read_config(shipped)["model"].get("body"))
-    if prior_body != body_name:
-        warnings.warn(f"the shipped interaction prior scores the {prior_body} body, not {body_name}: no prior score, "
+    trained_with = prior_body(read_config(shipped))
+    if trained_with != body_name:
+        warnings.warn(f"the shipped interaction prior scores the {trained_with} body, not {body_name}: no prior score, "
                       "and the filter ranks by penetration and contact only (give a --prior of this body)",
                       ChairsGenWarning)
         return None
