@@ -64,6 +64,25 @@ def test_box_chair_regions_get_their_categories(box_chair_object):
     # the arms, but for the 2 cm next to the seat's edge (the footprint's tolerance)
     assert area_share(mesh, labels, (y > 0.24) & (z > 0.5) & (x > -0.15), "chair_arm_left") == 1.0
     assert area_share(mesh, labels, (y < -0.24) & (z > 0.5) & (x > -0.15), "chair_arm_right") == 1.0
+    # what touches the seat: the legs' tops under it are the base's, the back's bottom on it the back's
+    leg_tops = (normals[:, 2] > 0.9) & (np.abs(z - 0.42) < 0.005) & (np.abs(np.abs(x) - 0.19) < 0.02)
+    assert area_share(mesh, labels, leg_tops, "chair_base") == 1.0
+    back_bottom = (normals[:, 2] < -0.9) & (np.abs(z - SEAT_TOP) < 0.005) & (x < -0.17)
+    assert area_share(mesh, labels, back_bottom, "chair_back") == 1.0
+
+
+def test_a_cushion_on_a_pan_is_all_seat():
+    """A stool: a 6 cm cushion on a 3 cm pan 2 cm narrower each side, on a column and a foot."""
+    parts = [box([-0.2, -0.2, 0.45], [0.2, 0.2, 0.51]), box([-0.18, -0.18, 0.42], [0.18, 0.18, 0.45]),
+             box([-0.03, -0.03, 0.0], [0.03, 0.03, 0.42]), box([-0.25, -0.25, 0.0], [0.25, 0.25, 0.02])]
+    stool = trimesh.util.concatenate(parts)
+    stool = trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(stool.vertices, stool.faces, max_edge=LABEL_EDGE))
+    labels = chair_part_labels(stool.triangles_center, stool.face_normals, stool.area_faces)
+    (x, _, z), up = stool.triangles_center.T, stool.face_normals[:, 2] > 0.9
+    assert area_share(stool, labels, z > 0.415, "chair_seat") > 0.99  # the cushion, the pan's sides and bottom
+    assert area_share(stool, labels, z < 0.40, "chair_base") == 1.0  # the column and the foot
+    column_top = up & (np.abs(z - 0.42) < 0.005) & (np.abs(x) < 0.03)  # hidden under the pan
+    assert area_share(stool, labels, column_top, "chair_base") == 1.0
 
 
 def test_mirroring_left_and_right_swaps_the_arms_only(box_chair_object):
@@ -115,8 +134,9 @@ def test_procedural_objects_labels_are_mostly_recovered_from_geometry():
         agreement[family] = (guess == truth).mean()
         seat = truth == CATEGORY_INDEX["chair_seat"]
         seat_recall[family] = (guess[seat] == truth[seat]).mean()
-    assert np.mean(list(agreement.values())) > 0.85, agreement
-    assert min(seat_recall.values()) > 0.6, seat_recall  # the sofa's thick cushion is the hardest
+    assert np.mean(list(agreement.values())) > 0.92, agreement
+    assert min(agreement.values()) > 0.75, agreement  # the recliner's folded footrest is read as its base
+    assert min(seat_recall.values()) > 0.95, seat_recall
 
 
 def test_objects_info_reports_the_labels_and_the_option_turns_them_off(tmp_path):

@@ -11,13 +11,21 @@ their left, floor at z = 0) by where they lie against the seat:
 - the seat height is the height that holds the most upward-facing area, seen from above (not the
   top of a base under the seat), between 0.2 and 1.0 m; the seat's footprint is the extent in x
   and y of the upward-facing area at that height, and its underside the highest downward-facing
-  area under it (a thin board or a thick cushion);
-- chair_seat: within the footprint, from the underside to 4 cm above the seat height, and above
-  that in the footprint's front half (cushions, a sloping seat);
-- chair_back: above the seat in the footprint's rear half, and behind the footprint above the
-  underside (chair_head: more than 60 cm over the seat);
-- chair_arm_left / chair_arm_right: beside the footprint (+Y is left), above the underside;
-- chair_base: everything else (below the seat, legs, a pedestal).
+  area under it (a thin board or a thick cushion), or the pan under that a cushion sits on;
+- chair_seat: the slab from the underside to the seat's top, its sides up to 4 cm outside the
+  footprint (a rounded edge), but for what faces up hidden under it at the underside (the tops
+  of legs, an apron, a base box); over the top within the footprint, its front half (a cushion,
+  a sloping seat) and, in the rear half, what is seen from above within 4 cm of the top;
+- chair_back: over the seat's top in its rear half where hidden from above or higher than 4 cm
+  (a back's bottom standing on the seat faces down there), behind the footprint above the
+  underside, and beside it in the rear half higher than the armrests' top (a back wider than the
+  seat; all of the rear half where no armrest is seen); chair_head: more than 60 cm over the seat;
+- chair_arm_left / chair_arm_right: the rest beside the footprint (+Y is left), above the underside;
+- chair_base: everything else (below the seat, legs, a pedestal). A footrest folded under the
+  seat's front is not told from a base's front face.
+
+The rules were tuned against the generator's own labels (`benchmarks/part_labels.py` measures
+the agreement per family).
 
 Objects without an upward-facing surface in that range (nothing to sit on) stay `other`.
 """
@@ -35,9 +43,11 @@ FACING = 0.8  # |normal z| above which an element faces up (or down)
 BIN = 0.02  # m: the height histograms' bins, and the footprint's tolerance
 SEAT_ABOVE = 0.04  # m: the seat's slab reaches this far over its height
 UNDERSIDE_SHARE = 0.2  # of the seat top's area: the least downward-facing area that is its underside
+SEAT_STACK = 0.08  # m: how far under an underside the layer a cushion sits on can be (a seat pan)
 HEAD_ABOVE = 0.6  # m over the seat: the back's top is a headrest
 CELL = 0.04  # m: the top-down view's cells
 LABEL_EDGE = 0.03  # m: the longest edge of a face labelled as a whole
+TIE = 1e-6  # m: coordinates this close are the same (rounding after a turn)
 FRONT_OFFSET = 0.1  # of the seat's extent: how far off its centre the area above it must be to show a back
 
 
@@ -63,6 +73,26 @@ def _within(values: np.ndarray, low: float, high: float) -> np.ndarray:
     return (values >= low - BIN) & (values <= high + BIN)
 
 
+def _seat_underside(z: np.ndarray, areas: np.ndarray, top_area: float, default: float) -> float:
+    """The seat's underside among downward-facing elements under its top (heights `z`, `areas`):
+    the highest BIN-high slab holding UNDERSIDE_SHARE of the top's area (a board, a cushion's
+    bottom), then each slab under it within SEAT_STACK holding half that share (the pan a cushion
+    sits on), at the area-weighted height of its elements; `default` where no slab is large enough."""
+    lowest, totals = _area_by_height(z, areas)
+    bins = np.floor(z / BIN).astype(int) - lowest
+    large = np.nonzero(totals >= UNDERSIDE_SHARE * top_area)[0]
+    if not len(large):
+        return default
+    layer = int(large.max())
+    stacked = np.nonzero(totals >= UNDERSIDE_SHARE / 2 * top_area)[0]
+    while True:
+        below = stacked[(stacked < layer) & (stacked >= layer - round(SEAT_STACK / BIN))]
+        if not len(below):
+            break
+        layer = int(below.max())
+    return float(np.average(z[bins == layer], weights=areas[bins == layer]))
+
+
 def seat_surface(centres: np.ndarray, normals: np.ndarray, areas: np.ndarray):
     """(height, underside, (x0, x1), (y0, y1)) of the seat, or None without an upward-facing
     surface between `SEAT_RANGE`'s heights. Arrays: (N, 3), (N, 3), (N,)."""
@@ -79,10 +109,7 @@ def seat_surface(centres: np.ndarray, normals: np.ndarray, areas: np.ndarray):
             & (normals[:, 2] < -FACING) & (z < height - BIN))
     underside = height - 2 * BIN  # no underside seen (an open seat surface): a thin board
     if down.any():
-        lowest, totals = _area_by_height(z[down], areas[down])
-        large = np.nonzero(totals >= UNDERSIDE_SHARE * areas[top].sum())[0]
-        if len(large):
-            underside = float((lowest + large.max()) * BIN)
+        underside = _seat_underside(z[down], areas[down], areas[top].sum(), underside)
     return height, underside, (float(x0), float(x1)), (float(y0), float(y1))
 
 
@@ -119,16 +146,36 @@ def chair_part_labels(centres: np.ndarray, normals: np.ndarray, areas: np.ndarra
     labels = np.full(len(centres), CATEGORY_INDEX["chair_base"], dtype=np.int64)
     height, underside, (x0, x1), (y0, y1) = seat
     x, y, z = centres.T
-    in_depth, in_width = _within(x, x0, x1), _within(y, y0, y1)
-    above_underside, above = z >= underside - BIN / 2, z > height + SEAT_ABOVE
-    rear = x < (x0 + x1) / 2
-    labels[in_depth & in_width & above_underside] = CATEGORY_INDEX["chair_seat"]
-    labels[in_width & above & rear] = CATEGORY_INDEX["chair_back"]
-    labels[(x < x0 - BIN) & above_underside] = CATEGORY_INDEX["chair_back"]
+    visible = _visible_from_above(centres)
+    rear, left = x < (x0 + x1) / 2, y > (y0 + y1) / 2
+    over_underside, over_top, above = z >= underside - BIN / 2, z > height + BIN / 2, z > height + SEAT_ABOVE
+    # the slab's sides reach past the top's footprint by a rounded edge; beside and behind it,
+    # within the slab, are the seat's own side faces (an arm's inner face there is the same plane)
+    in_slab = over_underside & ~over_top & _within(x, x0 - BIN, x1 + BIN) & _within(y, y0 - BIN, y1 + BIN)
+    # faces up, hidden under the seat, at its underside: the top of a leg, an apron, a base box
+    under_seat = (normals[:, 2] > FACING) & ~visible & (z < underside + BIN)
+    labels[in_slab & ~under_seat] = CATEGORY_INDEX["chair_seat"]
+    # faces down at the seat's top in its rear half: the bottom of a back standing on it
+    labels[in_slab & rear & (normals[:, 2] < -FACING) & (z > height - BIN / 2)] = CATEGORY_INDEX["chair_back"]
+    # over the seat's top: the back in the rear half (where hidden from above, e.g. the back's
+    # own bottom on the seat, or higher than the slab), else the seat (a cushion, a sloping
+    # seat); in the front half strictly within the seat's width, where beside it an arm's inner
+    # face rises
+    strictly_within = (y >= y0 - TIE) & (y <= y1 + TIE)
+    over_seat = over_top & _within(x, x0, x1) & np.where(rear, _within(y, y0, y1), strictly_within)
+    back = rear & (above | ~visible)
+    labels[over_seat & back] = CATEGORY_INDEX["chair_back"]
+    labels[over_seat & ~back] = CATEGORY_INDEX["chair_seat"]
+    labels[(x < x0 - BIN) & over_underside & ~in_slab] = CATEGORY_INDEX["chair_back"]
+    # beside the seat: arms, but over an armrest's top in the rear half a back wider than the
+    # seat (and where no armrest shows, all of the rear half)
+    beside = (x >= x0 - BIN) & over_underside & ~in_slab & ~over_seat
+    armrest = beside & ~rear & above & visible & (normals[:, 2] > FACING)
+    arm_top = z[armrest].max() if armrest.any() else -np.inf
+    labels[beside & left] = CATEGORY_INDEX["chair_arm_left"]
+    labels[beside & ~left] = CATEGORY_INDEX["chair_arm_right"]
+    labels[beside & rear & (z > arm_top + BIN) & over_top] = CATEGORY_INDEX["chair_back"]
     labels[(labels == CATEGORY_INDEX["chair_back"]) & (z > height + HEAD_ABOVE)] = CATEGORY_INDEX["chair_head"]
-    beside = (x >= x0 - BIN) & above_underside & ~in_width
-    labels[beside & (y > y1)] = CATEGORY_INDEX["chair_arm_left"]
-    labels[beside & (y < y0)] = CATEGORY_INDEX["chair_arm_right"]
     return labels
 
 
