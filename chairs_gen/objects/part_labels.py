@@ -169,7 +169,7 @@ def chair_part_labels(centres: np.ndarray, normals: np.ndarray, areas: np.ndarra
     labels[(x < x0 - BIN) & over_underside & ~in_slab] = CATEGORY_INDEX["chair_back"]
     # beside the seat: arms, but over an armrest's top in the rear half a back wider than the
     # seat (and where no armrest shows, all of the rear half)
-    beside = (x >= x0 - BIN) & over_underside & ~in_slab & ~over_seat
+    beside = (x >= x0 - BIN) & over_underside & ~in_slab & ~over_seat & ~strictly_within
     armrest = beside & ~rear & above & visible & (normals[:, 2] > FACING)
     arm_top = z[armrest].max() if armrest.any() else -np.inf
     labels[beside & left] = CATEGORY_INDEX["chair_arm_left"]
