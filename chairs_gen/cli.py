@@ -328,6 +328,7 @@ def cmd_sample(args) -> int:
                               cfg_scale=args.cfg_scale, guidance=args.guidance, guidance_scale=args.guidance_scale,
                               guidance_min_alpha_cumprod=args.guidance_min_alpha_cumprod,
                               temperature=args.temperature, translation_temperature=args.translation_temperature,
+                              point_samples=args.point_samples or SampleSettings.point_samples,
                               filter=args.filter, oversample=args.oversample, max_rounds=args.max_rounds,
                               max_penetration=args.max_penetration,
                               max_body_penetration=args.max_penetration, max_contact=args.max_contact,
@@ -483,8 +484,8 @@ def _evaluate_prior(args) -> int:
     if args.prior or args.no_prior:
         raise ChairsGenError("--prior and --no-prior go with a diffusion --checkpoint; this checkpoint is itself a prior")
     if _sampling_options(args):
-        raise ChairsGenError("--steps, --temperature and --translation-temperature go with a diffusion --checkpoint; "
-                             "a prior is not sampled")
+        raise ChairsGenError("--steps, --temperature, --translation-temperature and --point-samples go with a "
+                             "diffusion --checkpoint; a prior is not sampled")
     result = evaluate_prior(args.checkpoint, args.data, args.split, seed=NEGATIVES_SEED + args.seed,
                             progress=not args.quiet, plausible_negatives=args.plausible_negatives)
     print(f"prior on the {result['split']} split: {result['pairs']} pairs, AUROC {result['auroc']:.3f}, "
@@ -735,6 +736,8 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
 
 
 def _sampling_arguments(parser: argparse.ArgumentParser) -> None:
+    from chairs_gen.sampling import SampleSettings
+
     parser.add_argument("--steps", type=_positive_int,
                         help="DDIM steps (default: the model's own, in its config's [model.sampling]; 20 if it names "
                              "none)")
@@ -746,9 +749,13 @@ def _sampling_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--translation-temperature", type=_positive_float,
                         help="scale of the sampler's noise on the body's translation alone (default: the model's; "
                              "where it names none, the temperature: --temperature, else the model's)")
+    parser.add_argument("--point-samples", type=_positive_int,
+                        help="samples of the object's surface points the candidates are split over (the model reads "
+                             "one per candidate; several keep the draws from hinging on one, which helps meshes: "
+                             f"README, 'Sampling for your own chair'; default {SampleSettings.point_samples})")
 
 
-SAMPLING_OPTIONS = ("steps", "temperature", "translation_temperature")
+SAMPLING_OPTIONS = ("steps", "temperature", "translation_temperature", "point_samples")
 
 
 def _sampling_options(args) -> dict:

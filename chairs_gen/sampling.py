@@ -89,6 +89,14 @@ class SampleSettings:
     # only for floating off it moved back to it (`repair_candidates`), and kept in the pool where
     # they then pass, instead of being lost
     repair: bool = False
+    # the object's surface is sampled this many times (seeds 0, 1, ...) and each round's candidates
+    # split evenly among the samples. The model reads one sample of the object's points, and on some
+    # objects where its bodies go turns on which points it got: a swivel stool written as a mesh
+    # covered at 15.3 cm with one sample, 13.3 with four. On the test split's 12 objects as meshes,
+    # four cover at 13.30 against 13.80 cm, but precision is 8.74 against 8.34 cm. On the test
+    # split itself the filter is as good either way (12.19 cm over three seeds), and the unfiltered
+    # draws do worse with four. So one stays the default (docs/results.md, 2026-12-25 14:07)
+    point_samples: int = 1
     refine: bool = False
     seed: int = 0
     trajectory: bool = False
@@ -98,8 +106,9 @@ class SampleSettings:
             raise ChairsGenError(f"unknown sampler {self.sampler!r}; choose one of {', '.join(SAMPLERS)}")
         if self.selection not in SELECTIONS:
             raise ChairsGenError(f"unknown selection {self.selection!r}; choose one of {', '.join(SELECTIONS)}")
-        if self.n <= 0 or (self.steps is not None and self.steps <= 0):
-            raise ChairsGenError(f"--n and --steps must be positive, got {self.n} and {self.steps}")
+        if self.n <= 0 or (self.steps is not None and self.steps <= 0) or self.point_samples <= 0:
+            raise ChairsGenError(f"--n, --steps and --point-samples must be positive, got {self.n}, {self.steps} "
+                                 f"and {self.point_samples}")
         if not (math.isfinite(self.oversample) and self.oversample >= 1) or self.max_rounds < 1:
             raise ChairsGenError(f"--oversample and --max-rounds must be at least 1, got {self.oversample} and "
                                  f"{self.max_rounds}")
@@ -162,9 +171,10 @@ def load_samples(path: str | os.PathLike) -> tuple[BodyParams, dict[str, np.ndar
 
 
 def condition_batch(obj: ArticulatedObject, state: torch.Tensor, num_points: int, batch: int,
-                    interaction_index: int) -> dict:
-    """The model inputs for `batch` samples of one object at one state (the surface is shared)."""
-    surface = obj.surface_points(state[None], num_points, seed=0)
+                    interaction_index: int, surface_seed: int = 0) -> dict:
+    """The model inputs for `batch` samples of one object at one state (the surface, sampled
+    with `surface_seed`, is shared)."""
+    surface = obj.surface_points(state[None], num_points, seed=surface_seed)
     j = obj.num_joints
     if j > MAX_JOINTS:
         raise ChairsGenError(f"{obj.name}: {j} movable joints; the models take at most {MAX_JOINTS}")
@@ -511,6 +521,25 @@ def draw_candidates(model, body: BodyModel, obj: ArticulatedObject, state: torch
     return Candidates(params, batch["interaction_index"], bodies.joints, scores, result.trajectory)
 
 
+def condition_batches(obj: ArticulatedObject, state: torch.Tensor, num_points: int, count: int,
+                      interaction_index: int, point_samples: int) -> list[dict]:
+    """`count` samples' model inputs split as evenly as they go over `point_samples` samples of
+    the object's surface (seeds 0, 1, ...; none left empty)."""
+    sizes = [count // point_samples + (i < count % point_samples) for i in range(point_samples)]
+    return [condition_batch(obj, state, num_points, size, interaction_index, surface_seed=i)
+            for i, size in enumerate(sizes) if size]
+
+
+def draw_round(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, batches: list[dict], sampler,
+               guidance, settings: SampleSettings, seed: int, prior=None) -> Candidates:
+    """One round: each of `batches` (`condition_batches`) drawn by `draw_candidates`, the first
+    from `seed` itself, so that one point sample draws what it always did (the others from
+    `round_seed(seed, 1000 + index)`, apart from the seeds of the rounds after this one)."""
+    return Candidates.cat([draw_candidates(model, body, obj, state, batch, sampler, guidance, settings,
+                                           round_seed(seed, 1000 + index) if index else seed, prior)
+                           for index, batch in enumerate(batches)])
+
+
 def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: torch.Tensor, settings: SampleSettings,
                         *, num_points: int, prior=None, progress=None) -> Samples:
     """Draw, score, filter, rank and (optionally) refine; see the module docstring."""
@@ -519,7 +548,8 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
     settings = settings.for_model(model)
     state = obj.as_states(state)[0]
     per_round = math.ceil(settings.n * settings.oversample) if settings.filter else settings.n
-    batch = condition_batch(obj, state, num_points, per_round, model.interaction_index(settings.interaction))
+    batches = condition_batches(obj, state, num_points, per_round, model.interaction_index(settings.interaction),
+                                settings.point_samples)
     sampler, guidance = sampler_and_guidance(model, body, obj, state, settings)
     rounds: list[Candidates] = []
     passed = repaired = 0
@@ -528,8 +558,8 @@ def sample_interactions(model, body: BodyModel, obj: ArticulatedObject, state: t
             again = f", round {len(rounds) + 1}: {passed} of {settings.n} passed so far" if rounds else ""
             steps = f"-{settings.steps}" if settings.sampler == "ddim" else ""
             progress(f"drawing {per_round} candidates ({settings.sampler}{steps}{again})")
-        drawn_round = draw_candidates(model, body, obj, state, batch, sampler, guidance, settings,
-                                      round_seed(settings.seed, len(rounds)), prior)
+        drawn_round = draw_round(model, body, obj, state, batches, sampler, guidance, settings,
+                                 round_seed(settings.seed, len(rounds)), prior)
         if settings.filter and settings.repair:
             if progress:
                 progress("moving the candidates that penetrate out of the object, those that float back to it (--repair)")

@@ -306,6 +306,34 @@ def test_the_filter_draws_more_rounds_while_too_few_pass(trained, open_body):
     assert round_seed(11, 0) == 11 and len({round_seed(11, k) for k in range(6)}) == 6
 
 
+def test_candidates_are_split_over_point_samples_of_the_object(trained, open_body):
+    from chairs_gen.data.prepared import PreparedDataset
+    from chairs_gen.sampling import condition_batches, load_checkpoint_for_sampling, sample_interactions
+
+    data, checkpoint = trained
+    model, num_points, _ = load_checkpoint_for_sampling(checkpoint)
+    obj = PreparedDataset(data, "train", num_points=num_points).object("stool_0_005")
+    state = obj.state({})
+    batches = condition_batches(obj, state, num_points, 10, 0, point_samples=3)
+    assert [len(b["joint_values"]) for b in batches] == [4, 3, 3]
+    assert len(condition_batches(obj, state, num_points, 2, 0, point_samples=3)) == 2  # none left empty
+    # each batch reads its own sample of the same surface: other points, each on one of its parts
+    first, second = batches[0]["points"], batches[1]["points"]
+    assert not torch.allclose(first, second)
+    assert obj.part_sdf(second, state[None]).abs().min(-1).values.max() < 3e-3
+
+    def draw(point_samples: int, n: int):
+        settings = SampleSettings(n=n, filter=False, guidance=False, seed=5, point_samples=point_samples)
+        return sample_interactions(model, open_body, obj, state, settings, num_points=num_points).params.transl
+
+    # the first point sample draws from the seed itself, as one point sample always did (the kept
+    # order is the selection's); the second reads other points and another seed
+    one, two = draw(1, 3), draw(2, 6)
+    nearest = torch.cdist(one, two).min(-1)
+    assert nearest.values.max() < 1e-6
+    assert len(set(nearest.indices.tolist())) == 3
+
+
 def test_repair_moves_penetrating_candidates_out_and_keeps_those_that_then_pass(trained, open_body):
     from chairs_gen.data.prepared import PreparedDataset
     from chairs_gen.sampling import (Candidates, SampleSettings, drop_reasons, load_checkpoint_for_sampling,
@@ -459,6 +487,7 @@ def test_sample_bad_input_is_one_line(trained, tmp_path):
         (["--interaction", "juggle"], "unknown interaction 'juggle'"),
         (["--state", "no_such_joint=1"], "no_such_joint"),
         (["--checkpoint", str(tmp_path)], "not a checkpoint"),
+        (["--point-samples", "0"], "argument --point-samples: must be positive, got 0"),
     ]
     for extra, message in cases:
         args = ["sample", "--object", f"{data}:office_chair_0_002", "--out", str(tmp_path / "x.npz")]
