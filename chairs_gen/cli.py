@@ -735,9 +735,7 @@ def _filter_selection_arguments(parser: argparse.ArgumentParser, defaults) -> No
                              "off it back to it (a rigid shift), and keep them in the pool where they then pass")
 
 
-def _sampling_arguments(parser: argparse.ArgumentParser) -> None:
-    from chairs_gen.sampling import SampleSettings
-
+def _sampling_arguments(parser: argparse.ArgumentParser, defaults) -> None:
     parser.add_argument("--steps", type=_positive_int,
                         help="DDIM steps (default: the model's own, in its config's [model.sampling]; 20 if it names "
                              "none)")
@@ -752,7 +750,7 @@ def _sampling_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--point-samples", type=_positive_int,
                         help="samples of the object's surface points the candidates are split over (the model reads "
                              "one per candidate; several keep the draws from hinging on one, which helps meshes: "
-                             f"README, 'Sampling for your own chair'; default {SampleSettings.point_samples})")
+                             f"README, 'Sampling for your own chair'; default {defaults.point_samples})")
 
 
 SAMPLING_OPTIONS = ("steps", "temperature", "translation_temperature", "point_samples")
@@ -920,7 +918,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--guidance-min-alpha-cumprod", type=float, default=defaults.guidance_min_alpha_cumprod,
                         help="guide only at steps whose alphas_cumprod is at least this (0: every step; "
                              "default: the model's own, 0 if it names none)")
-    _sampling_arguments(sample)
+    _sampling_arguments(sample, defaults)
     sample.add_argument("--filter", action=argparse.BooleanOptionalAction, default=defaults.filter,
                         help="draw more candidates, drop implausible ones, keep --n of the rest (--selection)")
     _filter_selection_arguments(sample, defaults)
@@ -978,7 +976,7 @@ def build_parser() -> argparse.ArgumentParser:
                           choices=["plain", "guided", "filtered", "guided+filtered"])
     _prior_arguments(evaluate, "interaction prior checkpoint (the prior score of every variant; the filter ranks by it; "
                                "default: the shipped prior, where it scores the model's body)")
-    _sampling_arguments(evaluate)  # for every variant
+    _sampling_arguments(evaluate, defaults)  # for every variant
     _filter_selection_arguments(evaluate, defaults)  # for the filtered variants
     evaluate.add_argument("--seed", type=int, default=0)
     evaluate.add_argument("--plausible-negatives", action="store_true",
@@ -998,7 +996,7 @@ def build_parser() -> argparse.ArgumentParser:
                       choices=["plain", "guided", "filtered", "guided+filtered"])
     _prior_arguments(comp, "interaction prior checkpoint for every run (the prior score; the filter ranks by it; "
                            "default: the shipped prior, where it scores the first run's body)")
-    _sampling_arguments(comp)  # for every variant of every run
+    _sampling_arguments(comp, defaults)  # for every variant of every run
     _filter_selection_arguments(comp, defaults)  # for the filtered variants
     comp.add_argument("--seed", type=int, default=0)
     comp.add_argument("--out", required=True, help="report folder")
